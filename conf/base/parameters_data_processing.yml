@@ -1,0 +1,31 @@
+# Where the raw recordings are (default: the demo the demo_data pipeline writes) and their format.
+raw_dir: ${runtime_params:raw_dir,${globals:data_root}/01_raw/demo}
+raw_format: sind        # sind: folders holding Ped_smoothed_tracks.csv; xy: text files of frame, id, x, y
+frame_rate: 10.0        # xy only: frames per second of the files' frame numbers
+dt: 0.1001              # s, SinD's sample period; xy tracks are resampled onto it
+strict: false           # true: stop at the first bad row or file instead of quarantining it
+
+# Intersection of each recording: its first folder below raw_dir unless an entry lists it under
+# `recordings` (glob patterns). `map` (relative to raw_dir) and `regions` (relative to the project)
+# give the labeling oracle its regions.
+intersections:
+  Demo:
+    regions: ${globals:data_root}/01_raw/demo/Demo/regions.geojson
+
+ingest:
+  savgol_window: 7      # xy only: Savitzky–Golay window (samples) for velocities and accelerations
+  savgol_order: 2
+  gap_factor: 1.5       # xy only: a frame step above gap_factor × the file's median step splits a track
+
+filter:
+  stationary_rule: both   # paper text: drop a track whose vx and vy are all exactly 0; either: the reference code
+  max_speed_below: null   # optional (m/s): also drop tracks whose speed never reaches this
+
+chunking:
+  chunk_length: 50        # d_c, 4.9 s
+  min_chunk_length: 2     # shorter last chunks are dropped (counted)
+
+split:
+  fractions: {train: 0.7, validation: 0.2, test: 0.1}   # of the tracks of each recording
+  seed: 42
+  test_recordings: []     # glob patterns of recordings held out whole for test

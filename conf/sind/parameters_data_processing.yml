@@ -1,0 +1,16 @@
+# SinD: run with --env=sind --params=raw_dir=<the SinD Data folder> (the sample: ../shared/sind).
+raw_format: sind
+
+intersections:
+  Changchun:
+    map: Changchun/Changchun_Pudong.osm
+    regions: conf/sind/regions/Changchun.geojson
+  Chongqing:
+    map: Chongqing/NR_ll2.osm
+    regions: conf/sind/regions/Chongqing.geojson
+  Tianjin:
+    map: Tianjin/mapfile-Tianjin.osm     # the older map whose relations name the regions
+
+split:
+  # The paper's three scenario tracks and its test recording never reach training or history.
+  test_recordings: ["Tianjin/scenarios/*", "Tianjin/8_02_1"]

@@ -1,0 +1,4 @@
+"""ped_pipeline
+"""
+
+__version__ = "0.1"

@@ -1,0 +1,1 @@
+"""Custom Kedro datasets (referenced by full path in catalog.yml)."""

@@ -1,0 +1,23 @@
+"""Data-driven reachability analysis with zonotopes (plain NumPy, no Kedro; METHOD.md §4).
+
+>>> from ped_pipeline.reachability import Zonotope, reachable_sets
+"""
+
+from .data_driven import (
+    DataDrivenModel,
+    MatrixZonotope,
+    ReachabilityOptions,
+    ReachabilityResult,
+    reachable_sets,
+)
+from .zonotope import SortedSupport2D, Zonotope
+
+__all__ = [
+    "DataDrivenModel",
+    "MatrixZonotope",
+    "ReachabilityOptions",
+    "ReachabilityResult",
+    "SortedSupport2D",
+    "Zonotope",
+    "reachable_sets",
+]

@@ -1,0 +1,439 @@
+"""Data-driven reachability with matrix zonotopes (Alanwar et al.; METHOD.md §4).
+
+From the transitions of K history chunks, D = [X₋; U₋] ∈ R^{4×T} and X₊ ∈ R^{2×T}, the set of linear
+models x₊ = [A B][x; u] + w, w ∈ W, consistent with the data is the matrix zonotope
+
+    M_Σ = (X₊ − M_w)·D^†,   centre C = (X₊ − c_w 1ᵀ)D^†,   generators −w_l p_iᵀ (rank one),
+
+with p_iᵀ the i-th row of P = D^† (T × 4). Reachable sets follow the recursion
+
+    R₀ = X₀,   R_{k+1} = reduce(M_Σ · (R_k × U_k) ⊕ W).
+
+Every generator of M_Σ is a multiple of some w_l, so the product collapses exactly (METHOD.md §4):
+
+    M_Σ · ⟨z, H⟩ = ⟨Cz, [CH, s·w₁, …, s·w_r]⟩,   s = h_{Z_P}(z) + Σ_j h_{Z_P}(h_j),   Z_P = ⟨0, Pᵀ⟩.
+
+Each generator of R_k × U_k is zero in its position block or in its input block, so each h_{Z_P}(h_j)
+is the support function of the 2-D zonotope ⟨0, P[:, :2]ᵀ⟩ or ⟨0, P[:, 2:]ᵀ⟩ and costs O(log T)
+after one sort (:class:`~ped_pipeline.reachability.zonotope.SortedSupport2D`); the centre term
+h_{Z_P}(z) stays an exact O(T) sum. Memory is linear in T: no T × T or T × 2 × T array exists.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .zonotope import SortedSupport2D, Zonotope, reduce_girard
+
+FloatArray = NDArray[np.float64]
+
+DT = 0.1001  # s, SinD sample period (METHOD.md §2)
+PAPER_NOISE = ((0.005,), (0.005,))  # W = ⟨0, [0.005; 0.005]⟩ of the paper
+PAPER_X0 = ((0.5, 0.0, 0.25), (0.0, 0.5, 0.15))  # X₀ = ⟨p₀, G₀⟩ of the paper
+
+_CHOICES = {
+    "input_set": ("deviation", "signed_max"),
+    "input_definition": ("finite_difference", "measured"),
+    "frame": ("relative", "absolute"),
+}
+
+
+# ---------------------------------------------------------------------------------- options
+def _matrix_option(name: str, value: Any, rows: int = 2) -> tuple[tuple[float, ...], ...]:
+    """A (rows, q) real matrix option as a tuple of row tuples (hashable, YAML-friendly)."""
+    try:
+        m = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a real ({rows}, q) matrix, got {value!r}") from exc
+    if m.ndim == 1 and m.size == 0:
+        m = m.reshape(rows, 0)
+    if m.ndim != 2 or m.shape[0] != rows or not np.all(np.isfinite(m)):
+        raise ValueError(
+            f"{name} must be a finite ({rows}, q) matrix with generators as columns, "
+            f"got shape {m.shape}"
+        )
+    return tuple(tuple(float(v) for v in row) for row in m)
+
+
+@dataclass(frozen=True)
+class ReachabilityOptions:
+    """Every choice of the data-driven reachability, with sound defaults (METHOD.md §4, §8).
+
+    Build it from a parameters dict with ``ReachabilityOptions(**params)``; invalid values raise a
+    ``ValueError`` that names the option.
+
+    Attributes:
+        order: Girard reduction order of every R_k (paper 50).
+        x0_generators: generators (2, q) of X₀ = ⟨p₀, G₀⟩ (paper [[0.5, 0, 0.25], [0, 0.5, 0.15]]).
+        noise: ``"fitted"`` (default): the box ⟨0, diag(h)⟩ whose half-widths h are the
+            ``noise_quantile`` of |x_{k+1} − C[x_k; u_k]| per axis over the history;
+            ``"paper"``: ⟨0, [0.005; 0.005]⟩; or an explicit generator matrix (2, r), centre 0.
+        noise_quantile: quantile in (0, 1] of the absolute residuals that the fitted W covers
+            (1.0 = all of them: the data-driven guarantee holds).
+        input_set: ``"deviation"`` (default): U_k = ⟨mean_k, diag(max_i |u_i[k] − mean_k|)⟩;
+            ``"signed_max"`` (reference code): half-widths diag(max_i u_i[k]).
+        input_definition: ``"finite_difference"`` (default): u_k = (x_{k+1} − x_k)/dt, the data
+            then satisfy x₊ = x + dt·u exactly; ``"measured"`` (paper): the measured velocity v_k.
+        frame: ``"relative"`` (default): each history chunk translated so that its row 0 is at
+            p₀; ``"absolute"`` (paper): the chunks as given.
+        dt: sample period in s, used by the finite-difference input.
+        zp_reduction: ``None`` (default, exact s) or a Girard order for a sound outer
+            approximation Ẑ_P ⊇ Z_P (ŝ ≥ s, cost per step independent of T).
+    """
+
+    order: int = 50
+    x0_generators: tuple[tuple[float, ...], ...] = PAPER_X0
+    noise: str | tuple[tuple[float, ...], ...] = "fitted"
+    noise_quantile: float = 1.0
+    input_set: str = "deviation"
+    input_definition: str = "finite_difference"
+    frame: str = "relative"
+    dt: float = DT
+    zp_reduction: int | None = None
+
+    def __post_init__(self) -> None:
+        def fix(name: str, value: Any) -> None:
+            object.__setattr__(self, name, value)
+
+        if isinstance(self.order, bool) or not isinstance(self.order, int | np.integer):
+            raise ValueError(f"order must be an integer ≥ 1, got {self.order!r}")
+        if self.order < 1:
+            raise ValueError(f"order must be an integer ≥ 1, got {self.order!r}")
+        fix("order", int(self.order))
+        fix("x0_generators", _matrix_option("x0_generators", self.x0_generators))
+        if isinstance(self.noise, str):
+            if self.noise not in ("fitted", "paper"):
+                raise ValueError(
+                    f"noise must be 'fitted', 'paper' or a (2, r) generator matrix, "
+                    f"got {self.noise!r}"
+                )
+        else:
+            fix("noise", _matrix_option("noise", self.noise))
+        q = self.noise_quantile
+        if isinstance(q, bool) or not isinstance(q, int | float | np.floating) or not 0 < q <= 1:
+            raise ValueError(f"noise_quantile must be a number in (0, 1], got {q!r}")
+        fix("noise_quantile", float(q))
+        for name, choices in _CHOICES.items():
+            value = getattr(self, name)
+            if value not in choices:
+                raise ValueError(f"{name} must be one of {choices}, got {value!r}")
+        dt = self.dt
+        if isinstance(dt, bool) or not isinstance(dt, int | float | np.floating):
+            raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+        fix("dt", float(dt))
+        zr = self.zp_reduction
+        if zr is not None:
+            if isinstance(zr, bool) or not isinstance(zr, int | np.integer) or zr < 1:
+                raise ValueError(f"zp_reduction must be None or an integer ≥ 1, got {zr!r}")
+            fix("zp_reduction", int(zr))
+
+
+# ---------------------------------------------------------------------------------- matrix zonotopes
+@dataclass(frozen=True)
+class MatrixZonotope:
+    """Matrix zonotope ⟨C, {G_j}⟩ = {C + Σ_j α_j G_j : |α_j| ≤ 1} (METHOD.md §4).
+
+    Attributes:
+        center: C, shape (n, m).
+        generators: G_j stacked, shape (N, n, m).
+    """
+
+    center: FloatArray
+    generators: FloatArray
+
+    def __matmul__(self, zonotope: Zonotope) -> Zonotope:
+        """Product with a zonotope ⟨z, H⟩ ⊂ R^m in CORA semantics (``mtimes``), generators as
+        columns: centre Cz, generators [CH, G_1 z … G_N z, G_j h_k for every j, k].
+
+        An over-approximation of {Ax : A ∈ M, x ∈ Z} (the bilinear terms get their own factors).
+        Memory O(N·n·q): use it for small data; :class:`DataDrivenModel` has the exact collapse.
+        """
+        if not isinstance(zonotope, Zonotope):
+            return NotImplemented
+        c, g = self.center, self.generators
+        z, h = zonotope.center, zonotope.generators
+        gz = np.einsum("jnm,m->nj", g, z)  # (n, N): column j is G_j z
+        gh = np.einsum("jnm,mk->njk", g, h).reshape(c.shape[0], -1)  # (n, N·q): G_j h_k
+        return Zonotope(c @ z, np.hstack([c @ h, gz, gh]))
+
+
+class DataDrivenModel:
+    """The matrix zonotope M_Σ = (X₊ − M_w)·D^† kept in factored form (C, Pᵀ, W) (METHOD.md §4).
+
+    Use :meth:`from_data`. ``model @ Z`` is the exact collapsed product M_Σ·Z; :meth:`product`
+    also returns the data-driven factor s; :meth:`matrix_zonotope` builds the explicit M_Σ (for
+    small T: r·T generator matrices).
+
+    Attributes:
+        C: centre of M_Σ, (2, 4) = [A B] of the least-squares model when c_w = 0.
+        Pt: Pᵀ = (D^†)ᵀ, (4, T).
+        W: the noise zonotope ⟨c_w, [w_1 … w_r]⟩.
+        residual_share: share of the residuals X₊ − C·D that lie in W − c_w (1.0: the data are
+            consistent with M_Σ, and the true model, if linear with noise in W, lies in M_Σ).
+        zp_reduced: generators (4, q̂) of the sound outer approximation Ẑ_P, or None.
+    """
+
+    def __init__(
+        self,
+        C: FloatArray,
+        Pt: FloatArray,
+        W: Zonotope,
+        residual_share: float,
+        zp_reduction: int | None = None,
+    ) -> None:
+        self.C = C
+        self.Pt = Pt
+        self.W = W
+        self.residual_share = residual_share
+        self.zp_reduced = None if zp_reduction is None else reduce_girard(Pt, zp_reduction)
+        self._support_x = SortedSupport2D(Pt[:2])  # ⟨0, P[:, :2]ᵀ⟩
+        self._support_u = SortedSupport2D(Pt[2:])  # ⟨0, P[:, 2:]ᵀ⟩
+
+    @property
+    def T(self) -> int:
+        """Number of data columns (transitions)."""
+        return int(self.Pt.shape[1])
+
+    @classmethod
+    def from_data(
+        cls,
+        x_minus: FloatArray,
+        u_minus: FloatArray,
+        x_plus: FloatArray,
+        noise: str | ArrayLike | Zonotope = "fitted",
+        noise_quantile: float = 1.0,
+        zp_reduction: int | None = None,
+    ) -> DataDrivenModel:
+        """M_Σ from data X₋, U₋, X₊ (each (2, T)).
+
+        P = D^† = Dᵀ(DDᵀ)⁺ through the 4 × 4 Gram matrix (O(T); the identity holds for any rank).
+        ``noise``: ``"fitted"`` (box, centre 0, half-widths = the ``noise_quantile`` of the
+        absolute least-squares residuals per axis), ``"paper"``, a (2, r) generator matrix
+        (centre 0) or a :class:`Zonotope`.
+        """
+        d = np.vstack([x_minus, u_minus])  # (4, T)
+        pt = np.linalg.pinv(d @ d.T, hermitian=True) @ d  # Pᵀ = (DDᵀ)⁺D, (4, T)
+        c_ls = x_plus @ pt.T  # X₊P, (2, 4)
+        residuals = x_plus - c_ls @ d  # (2, T)
+        if isinstance(noise, Zonotope):
+            w = noise
+        elif isinstance(noise, str) and noise == "fitted":
+            a = np.abs(residuals)
+            half = a.max(axis=1) if noise_quantile >= 1 else np.quantile(a, noise_quantile, axis=1)
+            w = Zonotope(np.zeros(2), np.diag(half))
+        elif isinstance(noise, str) and noise == "paper":
+            w = Zonotope(np.zeros(2), np.array(PAPER_NOISE))
+        elif isinstance(noise, str):
+            raise ValueError(f"noise must be 'fitted', 'paper' or generators, got {noise!r}")
+        else:
+            w = Zonotope(np.zeros(2), np.asarray(noise, dtype=np.float64))
+        # C = (X₊ − c_w 1ᵀ)P = X₊P − c_w (Σ_i p_i)ᵀ; residuals w.r.t. C lie in W iff ...−c_w ∈ W−c_w.
+        c = c_ls - np.outer(w.center, pt.sum(axis=1))
+        share = float(np.mean(Zonotope(np.zeros(2), w.generators).contains((x_plus - c @ d).T)))
+        return cls(c, pt, w, share, zp_reduction)
+
+    def data_factor(self, zonotope: Zonotope) -> float:
+        """s = h_{Z_P}(z) + Σ_j h_{Z_P}(h_j) for Z = ⟨z, H⟩ ⊂ R⁴ (exact), or ŝ ≥ s with Ẑ_P.
+
+        Generators zero in the input block use ⟨0, P[:, :2]ᵀ⟩, those zero in the position block
+        ⟨0, P[:, 2:]ᵀ⟩ (O(log T) each); any other generator costs an O(T) sum.
+        """
+        z, h = zonotope.center, zonotope.generators
+        if self.zp_reduced is not None:
+            g = self.zp_reduced
+            return float(np.abs(z @ g).sum() + np.abs(h.T @ g).sum())
+        s = np.abs(z @ self.Pt).sum()  # centre term, exact O(T)
+        x_only = ~np.any(h[2:] != 0, axis=0)
+        u_only = ~np.any(h[:2] != 0, axis=0) & ~x_only
+        mixed = ~(x_only | u_only)
+        if x_only.any():
+            s += self._support_x(h[:2, x_only].T).sum()
+        if u_only.any():
+            s += self._support_u(h[2:, u_only].T).sum()
+        if mixed.any():
+            s += np.abs(h[:, mixed].T @ self.Pt).sum()
+        return float(s)
+
+    def product(self, zonotope: Zonotope) -> tuple[Zonotope, float]:
+        """M_Σ · Z by the exact collapse ⟨Cz, [CH, s·w₁ … s·w_r]⟩, and s (METHOD.md §4)."""
+        s = self.data_factor(zonotope)
+        g = np.hstack([self.C @ zonotope.generators, s * self.W.generators])
+        return Zonotope(self.C @ zonotope.center, g), s
+
+    def product_cartesian(self, r: Zonotope, u: Zonotope) -> tuple[Zonotope, float]:
+        """M_Σ · (R × U) for R, U ⊂ R² without forming the product (the fast path), and s.
+
+        The generators of R × U are [g; 0] (from R) or [0; g] (from U), so
+        s = h_{Z_P}([c_R; c_U]) + Σ_j h_x(g_R,j) + Σ_j h_u(g_U,j) with the 2-D support functions of
+        ⟨0, P[:, :2]ᵀ⟩ and ⟨0, P[:, 2:]ᵀ⟩: O(T) for the centre term, O(log T) per generator.
+        """
+        cx, cu = self.C[:, :2], self.C[:, 2:]
+        if self.zp_reduced is not None:
+            s = self.data_factor(r.cart_prod(u))
+        else:
+            s = float(
+                np.abs(r.center @ self.Pt[:2] + u.center @ self.Pt[2:]).sum()
+                + self._support_x(r.generators.T).sum()
+                + self._support_u(u.generators.T).sum()
+            )
+        center = cx @ r.center + cu @ u.center
+        g = np.hstack([cx @ r.generators, cu @ u.generators, s * self.W.generators])
+        return Zonotope(center, g), s
+
+    def __matmul__(self, zonotope: Zonotope) -> Zonotope:
+        """M_Σ · Z (exact collapse of the rank-one generators)."""
+        if not isinstance(zonotope, Zonotope):
+            return NotImplemented
+        return self.product(zonotope)[0]
+
+    def matrix_zonotope(self) -> MatrixZonotope:
+        """The explicit M_Σ: centre C, generators −w_l p_iᵀ for every (l, i), shape (r·T, 2, 4)."""
+        w = self.W.generators  # (2, r)
+        gens = -w.T[:, None, :, None] * self.Pt.T[None, :, None, :]  # (r, T, 2, 4)
+        return MatrixZonotope(self.C.copy(), gens.reshape(-1, 2, self.Pt.shape[0]))
+
+
+# ---------------------------------------------------------------------------------- data
+def transitions(
+    history: FloatArray, p0: FloatArray, input_definition: str, frame: str, dt: float
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """X₋, U₋, X₊ (each (2, T), T = K·(L−1)) and the inputs per chunk step (K, L−1, 2).
+
+    Column i = chunk·(L−1) + step. ``frame="relative"`` translates each chunk so that its row 0 is
+    at p₀ (METHOD.md §8). The finite-difference input of step k is (x_{k+1} − x_k)/dt, so both input
+    definitions use the transitions k = 0..L−2.
+    """
+    pos = history[:, :, :2]
+    if frame == "relative":
+        pos = pos - pos[:, :1, :] + p0
+    if input_definition == "finite_difference":
+        inputs = np.diff(pos, axis=1) / dt
+    else:
+        inputs = history[:, :-1, 2:]
+    k, steps = inputs.shape[:2]
+    x_minus = pos[:, :-1].reshape(k * steps, 2).T
+    x_plus = pos[:, 1:].reshape(k * steps, 2).T
+    u_minus = inputs.reshape(k * steps, 2).T
+    return x_minus, u_minus, x_plus, inputs
+
+
+def input_sets(inputs: FloatArray, rule: str) -> list[Zonotope]:
+    """U_k for every chunk step k (METHOD.md §4): centre = mean over chunks of u_i[k]; half-widths
+    max_i |u_i[k] − mean_k| (``"deviation"``) or the signed max_i u_i[k] (``"signed_max"``, the
+    reference code; a generator's sign does not change the set)."""
+    mean = inputs.mean(axis=0)  # (L−1, 2)
+    if rule == "deviation":
+        half = np.abs(inputs - mean).max(axis=0)
+    else:
+        half = inputs.max(axis=0)
+    return [Zonotope(m, np.diag(h)) for m, h in zip(mean, half, strict=True)]
+
+
+# ---------------------------------------------------------------------------------- recursion
+@dataclass(frozen=True)
+class ReachabilityResult:
+    """Reachable sets R₀ … R_steps and the diagnostics of the data-driven model.
+
+    Attributes:
+        sets: [R₀ = X₀, R₁, …, R_steps], 2-D zonotopes (R_k is the set k·dt after p₀).
+        T: number of data columns (transitions) used.
+        W: the noise zonotope.
+        residual_share: share of the residuals x_{k+1} − C[x_k; u_k] that lie in W.
+        s: data-driven factor s_k of each step k = 0..steps−1 (the length of the s·w_l terms).
+        C: centre of M_Σ, (2, 4) ≈ [I, dt·I].
+        input_sets: U_0 … U_{steps−1} as used (the last one repeated past the chunk length).
+        options: the options used.
+    """
+
+    sets: list[Zonotope]
+    T: int
+    W: Zonotope
+    residual_share: float
+    s: FloatArray
+    C: FloatArray
+    input_sets: list[Zonotope]
+    options: ReachabilityOptions = field(default_factory=ReachabilityOptions)
+
+    def areas(self) -> FloatArray:
+        """Exact area of every R_k, m²."""
+        return np.array([r.area() for r in self.sets])
+
+
+def _validated(history: ArrayLike, p0: ArrayLike, steps: int) -> tuple[FloatArray, FloatArray]:
+    h = np.asarray(history, dtype=np.float64)
+    if h.ndim != 3 or h.shape[2] != 4:
+        raise ValueError(f"history must have shape (K, L, 4) of x, y, vx, vy, got {h.shape}")
+    if h.shape[0] == 0:
+        raise ValueError("history is empty (K = 0 chunks): no data for data-driven reachability")
+    if h.shape[1] < 2:
+        raise ValueError(f"history chunks need at least 2 rows (one transition), got L = {h.shape[1]}")
+    if not np.all(np.isfinite(h)):
+        raise ValueError("history contains NaN or infinite values")
+    p = np.asarray(p0, dtype=np.float64)
+    if p.shape != (2,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"p0 must be a finite position of shape (2,), got {np.shape(p0)}")
+    if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 0:
+        raise ValueError(f"steps must be an integer ≥ 0, got {steps!r}")
+    return h, p
+
+
+def reachable_sets(
+    history: ArrayLike,
+    p0: ArrayLike,
+    steps: int = 48,
+    options: ReachabilityOptions | None = None,
+    **overrides: Any,
+) -> ReachabilityResult:
+    """Data-driven reachable sets of a pedestrian at p₀ over ``steps`` steps (METHOD.md §4).
+
+    Args:
+        history: (K, L, 4) chunks of x, y, vx, vy, in the frame and orientation the caller wants
+            (rotation belongs to selection). T = K·(L−1) transitions.
+        p0: last observed position, (2,).
+        steps: number of steps ahead (48 = 4.8 s at dt = 0.1001 s).
+        options: a :class:`ReachabilityOptions`; keyword ``overrides`` replace its fields
+            (``reachable_sets(h, p0, order=20, noise="paper")``).
+
+    Returns:
+        :class:`ReachabilityResult` with ``sets`` = [R₀ … R_steps]. U_k uses chunk step k; for
+        k ≥ L−1 the last input set U_{L−2} is reused.
+
+    Raises:
+        ValueError: empty history (K = 0), malformed arrays, or an invalid option (named).
+    """
+    opts = ReachabilityOptions() if options is None else options
+    if overrides:
+        opts = ReachabilityOptions(**{**opts.__dict__, **overrides})
+    h, p = _validated(history, p0, steps)
+    x_minus, u_minus, x_plus, inputs = transitions(
+        h, p, opts.input_definition, opts.frame, opts.dt
+    )
+    model = DataDrivenModel.from_data(
+        x_minus, u_minus, x_plus, opts.noise, opts.noise_quantile, opts.zp_reduction
+    )
+    u_sets = input_sets(inputs, opts.input_set)
+    u_used = [u_sets[min(k, len(u_sets) - 1)] for k in range(steps)]
+
+    r = Zonotope(p, np.array(opts.x0_generators))  # R₀ = X₀
+    sets, s = [r], np.empty(steps)
+    for k, u in enumerate(u_used):
+        mr, s[k] = model.product_cartesian(r, u)  # = model.product(r.cart_prod(u))
+        r = (mr + model.W).reduce(opts.order)  # R_{k+1} = reduce(M_Σ·(R_k × U_k) ⊕ W)
+        sets.append(r)
+    return ReachabilityResult(
+        sets=sets,
+        T=model.T,
+        W=model.W,
+        residual_share=model.residual_share,
+        s=s,
+        C=model.C,
+        input_sets=u_used,
+        options=opts,
+    )

@@ -1,0 +1,18 @@
+"""Pedestrian tracks: ingest, quarantine, filtering, chunking and the split by track (no Kedro)."""
+
+from ped_pipeline.trajectories.chunking import CHUNK_COLUMNS, FEATURES, chunk_tensor, chunk_tracks
+from ped_pipeline.trajectories.filtering import drop_stationary, stationary_tracks
+from ped_pipeline.trajectories.ingest import (
+    DT,
+    TRACK_COLUMNS,
+    InputDataError,
+    ingest_recordings,
+    intersection_of,
+)
+from ped_pipeline.trajectories.split import SPLITS, split_counts, split_report, split_tracks
+
+__all__ = [
+    "CHUNK_COLUMNS", "DT", "FEATURES", "SPLITS", "TRACK_COLUMNS", "InputDataError", "chunk_tensor",
+    "chunk_tracks", "drop_stationary", "ingest_recordings", "intersection_of", "split_counts",
+    "split_report", "split_tracks", "stationary_tracks",
+]

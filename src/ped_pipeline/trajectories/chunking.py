@@ -1,0 +1,91 @@
+"""Tracks → consecutive, non-overlapping chunks of fixed length, the remainder zero-padded."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+FEATURES = ("x", "y", "vx", "vy", "ax", "ay")
+CHUNK_COLUMNS = (
+    "chunk_id", "intersection", "recording", "track_id", "chunk_index", "step", "frame", "t",
+    *FEATURES, "is_padding",
+)
+
+
+def chunk_tracks(tracks: pd.DataFrame, chunk_length: int = 50,
+                 min_chunk_length: int = 2) -> tuple[pd.DataFrame, dict]:
+    """Cut every track from its first sample into chunks of ``chunk_length`` rows.
+
+    The last chunk of a track is padded to full length (``is_padding`` True, features 0, frame −1,
+    t NaN); a last chunk with fewer than ``min_chunk_length`` real rows is dropped and counted.
+    """
+    if chunk_length < 1 or min_chunk_length < 1:
+        raise ValueError(f"chunking: chunk_length={chunk_length} and min_chunk_length="
+                         f"{min_chunk_length} must be positive")
+    ordered = tracks.sort_values(["track_id", "frame"], kind="stable").reset_index(drop=True)
+    row = ordered.groupby("track_id", sort=False).cumcount().to_numpy()
+    ordered["chunk_index"] = row // chunk_length
+    ordered["step"] = row % chunk_length
+    real_rows = ordered.groupby(["track_id", "chunk_index"], sort=False).size()
+    short = real_rows[real_rows < min_chunk_length]
+    keep = real_rows[real_rows >= min_chunk_length]
+
+    # Full grid of (chunk, step): every kept chunk gets chunk_length rows.
+    keys = keep.index.to_frame(index=False)
+    grid = keys.loc[keys.index.repeat(chunk_length)].reset_index(drop=True)
+    grid["step"] = np.tile(np.arange(chunk_length), len(keys))
+    chunks = grid.merge(ordered, on=["track_id", "chunk_index", "step"], how="left")
+    chunks["is_padding"] = chunks["frame"].isna()
+    meta = ordered.drop_duplicates("track_id").set_index("track_id")[["intersection", "recording"]]
+    chunks["intersection"] = meta["intersection"].reindex(chunks["track_id"]).to_numpy()
+    chunks["recording"] = meta["recording"].reindex(chunks["track_id"]).to_numpy()
+    chunks[list(FEATURES)] = chunks[list(FEATURES)].fillna(0.0)
+    chunks["frame"] = chunks["frame"].fillna(-1).astype(np.int64)
+    chunks["chunk_id"] = chunks["track_id"] + "#" + chunks["chunk_index"].astype(str)
+    chunks["chunk_index"] = chunks["chunk_index"].astype(np.int64)
+    chunks["step"] = chunks["step"].astype(np.int64)
+    padded = chunks.groupby("chunk_id", sort=False)["is_padding"].any()
+    report = {
+        "chunk_length": chunk_length,
+        "min_chunk_length": min_chunk_length,
+        "tracks": int(ordered["track_id"].nunique()),
+        "chunks": int(len(keep)),
+        "full_chunks": int((~padded).sum()),
+        "padded_chunks": int(padded.sum()),
+        "short_chunks_dropped": int(len(short)),
+        "rows_in_dropped_chunks": int(short.sum()),
+    }
+    return chunks[list(CHUNK_COLUMNS)], report
+
+
+def chunk_tensor(chunks: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The chunks table as arrays: ids (N,), values (N, L, 6) in FEATURES order, padding (N, L).
+
+    Chunks keep the table's order; the table must hold every step of every chunk (as
+    ``chunk_tracks`` makes it).
+    """
+    if chunks.empty:
+        raise ValueError("chunk_tensor: the chunks table is empty")
+    ordered = chunks if _is_grouped(chunks) else chunks.sort_values(
+        ["track_id", "chunk_index", "step"], kind="stable")
+    length = _length(ordered)
+    if len(ordered) % length:
+        raise ValueError(f"chunk_tensor: {len(ordered)} rows are not whole chunks of {length} steps")
+    ids = ordered["chunk_id"].to_numpy()[::length]
+    values = ordered[list(FEATURES)].to_numpy(dtype=np.float64).reshape(len(ids), length, len(FEATURES))
+    padding = ordered["is_padding"].to_numpy(dtype=bool).reshape(len(ids), length)
+    return ids, values, padding
+
+
+def _length(chunks: pd.DataFrame) -> int:
+    return int(chunks["step"].max()) + 1 if len(chunks) else 0
+
+
+def _is_grouped(chunks: pd.DataFrame) -> bool:
+    """True when the rows are already chunk by chunk with steps 0..L−1 in order."""
+    length = _length(chunks)
+    if length == 0 or len(chunks) % length:
+        return False
+    steps = chunks["step"].to_numpy().reshape(-1, length)
+    ids = chunks["chunk_id"].to_numpy().reshape(-1, length)
+    return bool((steps == np.arange(length)).all() and (ids == ids[:, :1]).all())

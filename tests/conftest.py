@@ -1,0 +1,83 @@
+"""Shared fixtures: an offline, isolated MLflow store and a project copy run on the SinD sample."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from types import SimpleNamespace
+
+import pandas as pd
+import pytest
+
+# Before anything imports kedro or mlflow: no telemetry, and a throw-away tracking store.
+os.environ["KEDRO_DISABLE_TELEMETRY"] = "1"
+os.environ["MLFLOW_DISABLE_TELEMETRY"] = "true"
+_STORE = Path(tempfile.mkdtemp(prefix="ped_pipeline_mlflow_"))
+os.environ["MLFLOW_TRACKING_URI"] = f"sqlite:///{_STORE / 'mlflow.db'}"
+
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+SIND = (PROJECT_ROOT / ".." / "shared" / "sind").resolve()
+LAYERS = ("01_raw", "02_intermediate", "03_primary", "04_feature", "05_model_input", "06_models",
+          "07_model_output", "08_reporting")
+
+
+@pytest.fixture(scope="session")
+def sind_root() -> Path:
+    """The real SinD sample (../shared/sind); never copied into the repository."""
+    if not SIND.is_dir():
+        pytest.fail(f"the SinD sample is missing at {SIND}")
+    return SIND
+
+
+def copy_project(target: Path) -> Path:
+    """A runnable copy of the project's configuration (the package itself is installed)."""
+    target.mkdir(parents=True, exist_ok=True)
+    shutil.copy(PROJECT_ROOT / "pyproject.toml", target / "pyproject.toml")
+    shutil.copytree(PROJECT_ROOT / "conf", target / "conf", ignore=shutil.ignore_patterns("local"))
+    (target / "conf" / "local").mkdir()
+    for layer in LAYERS:
+        (target / "data" / layer).mkdir(parents=True, exist_ok=True)
+    return target
+
+
+@pytest.fixture
+def project_copy(tmp_path: Path) -> Path:
+    """A fresh copy of the project in a temp folder."""
+    return copy_project(tmp_path / "project")
+
+
+def kedro(project: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
+    """Run the kedro CLI in ``project`` (a real session in its own process)."""
+    result = subprocess.run([sys.executable, "-m", "kedro", *args], cwd=project, capture_output=True,
+                            text=True, env=os.environ.copy(), check=False)
+    if check and result.returncode != 0:
+        raise AssertionError(f"kedro {' '.join(args)} failed:\n{result.stdout[-4000:]}\n{result.stderr[-4000:]}")
+    return result
+
+
+@pytest.fixture(scope="session")
+def run_kedro() -> Callable[..., subprocess.CompletedProcess]:
+    """``run_kedro(project, "run", "--pipelines=x", check=True)``."""
+    return kedro
+
+
+@pytest.fixture(scope="session")
+def sind_processed(tmp_path_factory, sind_root: Path) -> SimpleNamespace:
+    """A project copy on which ``kedro run --env=sind --pipelines=data_processing`` ran on the sample."""
+    project = copy_project(tmp_path_factory.mktemp("sind") / "project")
+    kedro(project, "run", "--env=sind", "--pipelines=data_processing", f"--params=raw_dir={sind_root}")
+    data = project / "data" / "sind"
+    return SimpleNamespace(
+        project_path=project,
+        env="sind",
+        data_root=data,
+        tracks=pd.read_parquet(data / "03_primary" / "tracks.parquet"),
+        chunks=pd.read_parquet(data / "05_model_input" / "chunks.parquet"),
+        track_split=pd.read_parquet(data / "05_model_input" / "track_split.parquet"),
+        quarantine=pd.read_parquet(data / "08_reporting" / "quarantine.parquet"),
+    )
