@@ -40,6 +40,7 @@ def copy_project(target: Path) -> Path:
     shutil.copy(PROJECT_ROOT / "pyproject.toml", target / "pyproject.toml")
     shutil.copytree(PROJECT_ROOT / "conf", target / "conf", ignore=shutil.ignore_patterns("local"))
     (target / "conf" / "local").mkdir()
+    (target / "src").mkdir()  # Kedro wants a source folder; the code is the installed package
     for layer in LAYERS:
         (target / "data" / layer).mkdir(parents=True, exist_ok=True)
     return target

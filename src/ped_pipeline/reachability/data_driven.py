@@ -193,8 +193,30 @@ class DataDrivenModel:
         self.W = W
         self.residual_share = residual_share
         self.zp_reduced = None if zp_reduction is None else reduce_girard(Pt, zp_reduction)
-        self._support_x = SortedSupport2D(Pt[:2])  # ⟨0, P[:, :2]ᵀ⟩
-        self._support_u = SortedSupport2D(Pt[2:])  # ⟨0, P[:, 2:]ᵀ⟩
+        if self.zp_reduced is None:
+            self._support_x = SortedSupport2D(Pt[:2])  # ⟨0, P[:, :2]ᵀ⟩, sorted once
+        self._support_u_cache: SortedSupport2D | None = None
+        zp = Pt if self.zp_reduced is None else self.zp_reduced
+        # h_{Z_P}([0; e_a]) = Σ_i |p_i,2+a|: the input term of an axis-aligned (box) U_k.
+        self._u_axes = np.abs(zp[2:]).sum(axis=1)
+
+    @property
+    def _support_u(self) -> SortedSupport2D:
+        """⟨0, P[:, 2:]ᵀ⟩, sorted on first use (box input sets never need it)."""
+        if self._support_u_cache is None:
+            self._support_u_cache = SortedSupport2D(self.Pt[2:])
+        return self._support_u_cache
+
+    def centre_term(self, z: FloatArray) -> float:
+        """h_{Z_P}(z) = Σ_i |p_iᵀz| for z ∈ R⁴ (exact, O(T)); with Ẑ_P its support instead."""
+        zp = self.Pt if self.zp_reduced is None else self.zp_reduced
+        return float(np.abs(z @ zp).sum())
+
+    def position_term(self, g: FloatArray) -> float:
+        """Σ_j h_{Z_P}([g_j; 0]) for position generators g (2, q): O(q log T) exact, or with Ẑ_P."""
+        if self.zp_reduced is not None:
+            return float(np.abs(g.T @ self.zp_reduced[:2]).sum())
+        return self._support_x.total(g)
 
     @property
     def T(self) -> int:
@@ -204,21 +226,19 @@ class DataDrivenModel:
     @classmethod
     def from_data(
         cls,
-        x_minus: FloatArray,
-        u_minus: FloatArray,
+        d: FloatArray,
         x_plus: FloatArray,
         noise: str | ArrayLike | Zonotope = "fitted",
         noise_quantile: float = 1.0,
         zp_reduction: int | None = None,
     ) -> DataDrivenModel:
-        """M_Σ from data X₋, U₋, X₊ (each (2, T)).
+        """M_Σ from the data D = [X₋; U₋] (4, T) and X₊ (2, T) (views are fine).
 
         P = D^† = Dᵀ(DDᵀ)⁺ through the 4 × 4 Gram matrix (O(T); the identity holds for any rank).
         ``noise``: ``"fitted"`` (box, centre 0, half-widths = the ``noise_quantile`` of the
         absolute least-squares residuals per axis), ``"paper"``, a (2, r) generator matrix
         (centre 0) or a :class:`Zonotope`.
         """
-        d = np.vstack([x_minus, u_minus])  # (4, T)
         pt = np.linalg.pinv(d @ d.T, hermitian=True) @ d  # Pᵀ = (DDᵀ)⁺D, (4, T)
         c_ls = x_plus @ pt.T  # X₊P, (2, 4)
         residuals = x_plus - c_ls @ d  # (2, T)
@@ -234,9 +254,12 @@ class DataDrivenModel:
             raise ValueError(f"noise must be 'fitted', 'paper' or generators, got {noise!r}")
         else:
             w = Zonotope(np.zeros(2), np.asarray(noise, dtype=np.float64))
-        # C = (X₊ − c_w 1ᵀ)P = X₊P − c_w (Σ_i p_i)ᵀ; residuals w.r.t. C lie in W iff ...−c_w ∈ W−c_w.
-        c = c_ls - np.outer(w.center, pt.sum(axis=1))
-        share = float(np.mean(Zonotope(np.zeros(2), w.generators).contains((x_plus - c @ d).T)))
+        # C = (X₊ − c_w 1ᵀ)P = X₊P − c_w (Σ_i p_i)ᵀ. The residuals w.r.t. C are the least-squares
+        # residuals (for c_w = 0); their share inside W − c_w is the diagnostic.
+        c = c_ls - np.outer(w.center, pt.sum(axis=1)) if w.center.any() else c_ls
+        if c is not c_ls:
+            residuals = x_plus - c @ d
+        share = float(np.mean(Zonotope(np.zeros(2), w.generators).contains(residuals.T)))
         return cls(c, pt, w, share, zp_reduction)
 
     def data_factor(self, zonotope: Zonotope) -> float:
@@ -268,24 +291,22 @@ class DataDrivenModel:
         return Zonotope(self.C @ zonotope.center, g), s
 
     def product_cartesian(self, r: Zonotope, u: Zonotope) -> tuple[Zonotope, float]:
-        """M_Σ · (R × U) for R, U ⊂ R² without forming the product (the fast path), and s.
+        """M_Σ · (R × U) for R, U ⊂ R² without forming R × U (the fast path), and s.
 
         The generators of R × U are [g; 0] (from R) or [0; g] (from U), so
-        s = h_{Z_P}([c_R; c_U]) + Σ_j h_x(g_R,j) + Σ_j h_u(g_U,j) with the 2-D support functions of
-        ⟨0, P[:, :2]ᵀ⟩ and ⟨0, P[:, 2:]ᵀ⟩: O(T) for the centre term, O(log T) per generator.
+        s = h_{Z_P}([c_R; c_U]) + Σ_j h_x(g_R,j) + Σ_j h_u(g_U,j) with the 2-D support functions
+        h_x, h_u of ⟨0, P[:, :2]ᵀ⟩ and ⟨0, P[:, 2:]ᵀ⟩: O(T) for the centre, O(log T) per generator.
         """
-        cx, cu = self.C[:, :2], self.C[:, 2:]
         if self.zp_reduced is not None:
-            s = self.data_factor(r.cart_prod(u))
-        else:
-            s = float(
-                np.abs(r.center @ self.Pt[:2] + u.center @ self.Pt[2:]).sum()
-                + self._support_x(r.generators.T).sum()
-                + self._support_u(u.generators.T).sum()
-            )
-        center = cx @ r.center + cu @ u.center
-        g = np.hstack([cx @ r.generators, cu @ u.generators, s * self.W.generators])
-        return Zonotope(center, g), s
+            return self.product(r.cart_prod(u))
+        z = np.concatenate([r.center, u.center])
+        s = (
+            self.centre_term(z)
+            + self.position_term(r.generators)
+            + self._support_u.total(u.generators)
+        )
+        g = np.hstack([self.C[:, :2] @ r.generators, self.C[:, 2:] @ u.generators])
+        return Zonotope(self.C @ z, np.hstack([g, s * self.W.generators])), s
 
     def __matmul__(self, zonotope: Zonotope) -> Zonotope:
         """M_Σ · Z (exact collapse of the rank-one generators)."""
@@ -303,37 +324,35 @@ class DataDrivenModel:
 # ---------------------------------------------------------------------------------- data
 def transitions(
     history: FloatArray, p0: FloatArray, input_definition: str, frame: str, dt: float
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """X₋, U₋, X₊ (each (2, T), T = K·(L−1)) and the inputs per chunk step (K, L−1, 2).
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """D = [X₋; U₋] (4, T), X₊ (2, T) (T = K·(L−1)) and the inputs per chunk step (K, L−1, 2).
 
     Column i = chunk·(L−1) + step. ``frame="relative"`` translates each chunk so that its row 0 is
     at p₀ (METHOD.md §8). The finite-difference input of step k is (x_{k+1} − x_k)/dt, so both input
-    definitions use the transitions k = 0..L−2.
+    definitions use the transitions k = 0..L−2. D and X₊ are transposed views of row-major arrays.
     """
-    pos = history[:, :, :2]
+    k, length = history.shape[:2]
+    rows = history[:, :-1, :].copy()  # (K, L−1, 4): x, y, and the measured velocity
+    x_plus = history[:, 1:, :2].copy()  # (K, L−1, 2)
     if frame == "relative":
-        pos = pos - pos[:, :1, :] + p0
+        offset = (p0 - history[:, 0, :2])[:, None, :]
+        rows[:, :, :2] += offset
+        x_plus += offset
     if input_definition == "finite_difference":
-        inputs = np.diff(pos, axis=1) / dt
-    else:
-        inputs = history[:, :-1, 2:]
-    k, steps = inputs.shape[:2]
-    x_minus = pos[:, :-1].reshape(k * steps, 2).T
-    x_plus = pos[:, 1:].reshape(k * steps, 2).T
-    u_minus = inputs.reshape(k * steps, 2).T
-    return x_minus, u_minus, x_plus, inputs
+        rows[:, :, 2:] = (x_plus - rows[:, :, :2]) / dt
+    t = k * (length - 1)
+    return rows.reshape(t, 4).T, x_plus.reshape(t, 2).T, rows[:, :, 2:]
 
 
-def input_sets(inputs: FloatArray, rule: str) -> list[Zonotope]:
-    """U_k for every chunk step k (METHOD.md §4): centre = mean over chunks of u_i[k]; half-widths
-    max_i |u_i[k] − mean_k| (``"deviation"``) or the signed max_i u_i[k] (``"signed_max"``, the
-    reference code; a generator's sign does not change the set)."""
-    mean = inputs.mean(axis=0)  # (L−1, 2)
+def input_sets(inputs: FloatArray, rule: str) -> tuple[FloatArray, FloatArray]:
+    """Centres and half-widths (each (L−1, 2)) of the box input sets U_k, k = 0..L−2 (METHOD.md
+    §4): centre = mean over chunks of u_i[k]; half-widths max_i |u_i[k] − mean_k|
+    (``"deviation"``) or the signed max_i u_i[k] (``"signed_max"``, the reference code; the sign
+    of a generator does not change the set)."""
+    mean = inputs.mean(axis=0)
     if rule == "deviation":
-        half = np.abs(inputs - mean).max(axis=0)
-    else:
-        half = inputs.max(axis=0)
-    return [Zonotope(m, np.diag(h)) for m, h in zip(mean, half, strict=True)]
+        return mean, np.abs(inputs - mean).max(axis=0)
+    return mean, inputs.max(axis=0)
 
 
 # ---------------------------------------------------------------------------------- recursion
@@ -364,6 +383,36 @@ class ReachabilityResult:
     def areas(self) -> FloatArray:
         """Exact area of every R_k, m²."""
         return np.array([r.area() for r in self.sets])
+
+
+def _propagate(
+    model: DataDrivenModel,
+    x0: Zonotope,
+    u_center: FloatArray,
+    u_half: FloatArray,
+    order: int,
+) -> tuple[list[Zonotope], FloatArray]:
+    """R₀ = X₀, R_{k+1} = reduce(M_Σ·(R_k × U_k) ⊕ W) for the box inputs U_k = ⟨m_k, diag(h_k)⟩.
+
+    The arithmetic of ``(model.product_cartesian(R, U)[0] + model.W).reduce(order)`` on bare arrays:
+    C_u·diag(h_k) = C_u * h_k, and the input term of s is Σ_a |h_k,a|·h_{Z_P}([0; e_a]).
+    Returns [R₀ … R_steps] and s_0 … s_{steps−1}.
+    """
+    cx, cu = model.C[:, :2], model.C[:, 2:]
+    wg, cw = model.W.generators, model.W.center
+    c, g = x0.center, x0.generators
+    sets, s = [x0], np.empty(len(u_center))
+    for k in range(len(u_center)):
+        z = np.concatenate([c, u_center[k]])  # centre of R_k × U_k
+        s[k] = (
+            model.centre_term(z)
+            + model.position_term(g)
+            + float(model._u_axes @ np.abs(u_half[k]))
+        )
+        c = model.C @ z + cw
+        g = reduce_girard(np.hstack([cx @ g, cu * u_half[k], s[k] * wg, wg]), order)
+        sets.append(Zonotope._trusted(c, g))
+    return sets, s
 
 
 def _validated(history: ArrayLike, p0: ArrayLike, steps: int) -> tuple[FloatArray, FloatArray]:
@@ -412,21 +461,16 @@ def reachable_sets(
     if overrides:
         opts = ReachabilityOptions(**{**opts.__dict__, **overrides})
     h, p = _validated(history, p0, steps)
-    x_minus, u_minus, x_plus, inputs = transitions(
-        h, p, opts.input_definition, opts.frame, opts.dt
-    )
+    d, x_plus, inputs = transitions(h, p, opts.input_definition, opts.frame, opts.dt)
     model = DataDrivenModel.from_data(
-        x_minus, u_minus, x_plus, opts.noise, opts.noise_quantile, opts.zp_reduction
+        d, x_plus, opts.noise, opts.noise_quantile, opts.zp_reduction
     )
-    u_sets = input_sets(inputs, opts.input_set)
-    u_used = [u_sets[min(k, len(u_sets) - 1)] for k in range(steps)]
-
-    r = Zonotope(p, np.array(opts.x0_generators))  # R₀ = X₀
-    sets, s = [r], np.empty(steps)
-    for k, u in enumerate(u_used):
-        mr, s[k] = model.product_cartesian(r, u)  # = model.product(r.cart_prod(u))
-        r = (mr + model.W).reduce(opts.order)  # R_{k+1} = reduce(M_Σ·(R_k × U_k) ⊕ W)
-        sets.append(r)
+    u_center, u_half = input_sets(inputs, opts.input_set)
+    last = len(u_center) - 1  # past the chunk length the last input set is reused
+    used = np.minimum(np.arange(steps), last)
+    u_center, u_half = u_center[used], u_half[used]
+    x0 = Zonotope(p, np.array(opts.x0_generators).reshape(2, -1))
+    sets, s = _propagate(model, x0, u_center, u_half, opts.order)
     return ReachabilityResult(
         sets=sets,
         T=model.T,
@@ -434,6 +478,6 @@ def reachable_sets(
         residual_share=model.residual_share,
         s=s,
         C=model.C,
-        input_sets=u_used,
+        input_sets=[Zonotope._trusted(m, np.diag(w)) for m, w in zip(u_center, u_half, strict=True)],
         options=opts,
     )

@@ -38,6 +38,7 @@ FloatArray = NDArray[np.float64]
 # Two sorted 2-D generators whose cross product is below this fraction of |g_i||g_j| are merged
 # as parallel when vertices are listed (the set does not change; only collinear vertices go).
 _PARALLEL_RTOL = 1e-12
+_TINY = np.finfo(np.float64).tiny  # keeps 0/0 out of pseudo-angles of zero directions
 
 
 class Zonotope:
@@ -79,6 +80,16 @@ class Zonotope:
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError("Zonotope is immutable")
+
+    @classmethod
+    def _trusted(cls, center: FloatArray, generators: FloatArray) -> Zonotope:
+        """Wrap arrays this package has just computed (float64, right shapes, not shared)."""
+        z = object.__new__(cls)
+        center.flags.writeable = False
+        generators.flags.writeable = False
+        object.__setattr__(z, "center", center)
+        object.__setattr__(z, "generators", generators)
+        return z
 
     # ------------------------------------------------------------------ basic properties
     @property
@@ -240,7 +251,8 @@ class Zonotope:
             normals = np.eye(2)
         bound = np.abs(normals.T @ self.generators).sum(axis=1)  # (p,)
         slack = tol * np.maximum(1.0, bound)
-        inside = np.all(np.abs((x - self.center) @ normals) <= bound + slack, axis=1)
+        distance = np.abs(normals.T @ (x - self.center).T)  # (p, m): |n_iᵀ(x − c)|
+        inside = np.all(distance <= (bound + slack)[:, None], axis=0)
         return bool(inside[0]) if single else inside
 
     def patch(self, **kwargs: Any) -> Polygon:
@@ -258,16 +270,20 @@ def reduce_girard(generators: FloatArray, order: float) -> FloatArray:
     """
     if order < 1:
         raise ValueError(f"reduction order must be ≥ 1, got {order}")
-    g = generators[:, np.any(generators != 0.0, axis=0)]
+    a = np.abs(generators)
+    norm1 = a.sum(axis=0)
+    g = generators
+    if not norm1.all():  # CORA deletes zero generators first
+        nonzero = norm1 > 0
+        g, a, norm1 = g[:, nonzero], a[:, nonzero], norm1[nonzero]
     n, q = g.shape
     if q <= n * order:
         return g
-    n_kept = int(np.floor(n * (order - 1)))
-    score = np.abs(g).sum(axis=0) - np.abs(g).max(axis=0)
-    boxed = np.argpartition(score, q - n_kept - 1)[: q - n_kept] if n_kept else np.arange(q)
-    keep = np.ones(q, dtype=bool)
-    keep[boxed] = False
-    return np.hstack([g[:, keep], np.diag(np.abs(g[:, boxed]).sum(axis=1))])
+    n_boxed = q - int(np.floor(n * (order - 1)))
+    score = norm1 - a.max(axis=0)  # ‖g‖₁ − ‖g‖∞
+    part = np.argpartition(score, n_boxed - 1) if n_boxed < q else np.arange(q)
+    kept = np.sort(part[n_boxed:])
+    return np.hstack([g[:, kept], np.diag(a[:, part[:n_boxed]].sum(axis=1))])
 
 
 def _fold_2d(generators: FloatArray) -> FloatArray:
@@ -296,14 +312,6 @@ def _sorted_directions_2d(generators: FloatArray) -> FloatArray:
     return g
 
 
-def _pseudo_angle(v: FloatArray) -> FloatArray:
-    """A key increasing with the angle of vectors v (rows, (m, 2)) folded to [0, π): −x/(|x|+|y|)."""
-    norm1 = np.abs(v[..., 0]) + np.abs(v[..., 1])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        key = -v[..., 0] / norm1
-    return np.where(norm1 > 0, key, -1.0)
-
-
 class SortedSupport2D:
     """Support function of a centred 2-D zonotope ⟨0, G⟩ with very many generators (METHOD.md §4).
 
@@ -322,13 +330,25 @@ class SortedSupport2D:
         g = np.asarray(generators, dtype=np.float64)
         if g.ndim != 2 or g.shape[0] != 2:
             raise ValueError(f"generators must have shape (2, q), got {g.shape}")
-        folded = _fold_2d(g).T  # (q, 2)
-        keys = _pseudo_angle(folded)
+        # Fold to y ≥ 0, i.e. angles in [0, π] (angle π, y = 0 with x < 0, sorts last and is
+        # classified correctly by both the prefix and the suffix rule).
+        folded = g * np.copysign(1.0, g[1])
+        keys = -folded[0] / (np.abs(g[0]) + np.abs(g[1]) + _TINY)  # pseudo-angle, ↑ with angle
         order = np.argsort(keys)
         self._keys = keys[order]
         self._prefix = np.zeros((g.shape[1] + 1, 2))
-        np.cumsum(folded[order], axis=0, out=self._prefix[1:])
+        np.cumsum(folded[:, order].T, axis=0, out=self._prefix[1:])
         self._total = self._prefix[-1]
+
+    def total(self, directions: FloatArray) -> float:
+        """Σ_j h(d_j) over the columns of ``directions`` (2, m): the same search as
+        :meth:`__call__`, summed (this is the per-step term of the reachability recursion)."""
+        d = np.where(directions[1] < 0, -directions, directions)  # h(−d) = h(d): d_y ≥ 0
+        sign = np.copysign(1.0, d[0])  # −1: suffix case (φ ≥ π/2), +1: prefix case
+        key = sign * d[1] / (np.abs(d[0]) + d[1] + _TINY)
+        prefix = self._prefix[self._keys.searchsorted(key)]  # (m, 2)
+        d = d * sign
+        return float(2.0 * np.einsum("ij,ji->", prefix, d) - self._total @ d.sum(axis=1))
 
     def __call__(self, directions: ArrayLike) -> FloatArray | float:
         """h(d) for one direction (2,) (returns a float) or m directions (m, 2) (returns (m,))."""

@@ -38,6 +38,6 @@ def drop_stationary(tracks: pd.DataFrame, rule: str = "both",
         "tracks_in": int(len(drop)),
         "tracks_dropped": int(drop.sum()),
         "rows_dropped": int(len(tracks) - len(kept)),
-        "dropped_track_ids": [str(t) for t in dropped],
+        "dropped_track_ids": sorted(str(t) for t in dropped),
     }
     return kept, report

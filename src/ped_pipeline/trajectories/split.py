@@ -20,7 +20,7 @@ def split_counts(n_tracks: int, fractions: Sequence[float]) -> np.ndarray:
     """
     exact = n_tracks * np.asarray(fractions, dtype=float)
     counts = np.floor(exact).astype(int)
-    remainder = exact - counts
+    remainder = np.round(exact - counts, 9)  # 2 × 0.7 − 1 must tie with 2 × 0.2
     order = np.argsort(-remainder, kind="stable")
     counts[order[: n_tracks - counts.sum()]] += 1
     return counts

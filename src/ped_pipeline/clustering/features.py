@@ -1,0 +1,117 @@
+"""Chunk-level vectors: the raw-feature space (the paper's non-encoded variant) and its history.
+
+The raw space is the padding-masked time mean of the six raw features of a chunk (METHOD.md §3,
+"non-encoded variant"), standardised per feature with the mean and standard deviation of the
+history chunks (train + validation), so that no test chunk influences the space it is queried in.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from ped_pipeline.trajectories import FEATURES, SPLITS, chunk_tensor
+
+HISTORY_SPLITS: tuple[str, ...] = ("train", "validation")
+
+
+def chunk_history(chunks: pd.DataFrame, track_split: pd.DataFrame,
+                  history_splits: Sequence[str] = HISTORY_SPLITS) -> pd.DataFrame:
+    """One row per chunk, in the chunks table's order: chunk_id, track_id, split, in_history.
+
+    Every chunk's track must appear in ``track_split`` with a split of ``SPLITS``.
+    """
+    unknown = set(history_splits) - set(SPLITS)
+    if unknown:
+        raise ValueError(f"history_splits {sorted(unknown)} are not splits; expected a subset of {SPLITS}")
+    table = chunks.drop_duplicates("chunk_id")[["chunk_id", "track_id"]].reset_index(drop=True)
+    split = track_split.drop_duplicates("track_id").set_index("track_id")["split"]
+    table["split"] = split.reindex(table["track_id"]).to_numpy()
+    missing = table["split"].isna()
+    if missing.any():
+        raise ValueError(f"{int(missing.sum())} chunks belong to tracks absent from track_split, "
+                         f"e.g. {table.loc[missing, 'track_id'].iloc[0]!r}")
+    bad = ~table["split"].isin(SPLITS)
+    if bad.any():
+        raise ValueError(f"track_split holds splits {sorted(table.loc[bad, 'split'].unique())}; "
+                         f"expected {SPLITS}")
+    table["in_history"] = table["split"].isin(history_splits)
+    return table
+
+
+def masked_time_mean(values: np.ndarray, padding: np.ndarray) -> np.ndarray:
+    """Mean over the non-padded steps: values (N, L, F), padding (N, L) → (N, F)."""
+    real = ~padding
+    counts = real.sum(axis=1)
+    if (counts == 0).any():
+        raise ValueError(f"{int((counts == 0).sum())} chunks have no real (non-padded) step")
+    return np.einsum("nlf,nl->nf", values, real.astype(values.dtype)) / counts[:, None]
+
+
+@dataclass(frozen=True)
+class Standardiser:
+    """Per-feature (x − mean) / scale; scale = standard deviation (ddof 0), 1 where it is 0."""
+
+    columns: tuple[str, ...]
+    mean: np.ndarray
+    scale: np.ndarray
+
+    @classmethod
+    def fit(cls, vectors: np.ndarray, columns: Sequence[str]) -> Standardiser:
+        if len(vectors) == 0:
+            raise ValueError("cannot standardise with statistics of an empty history")
+        std = vectors.std(axis=0)
+        return cls(tuple(columns), vectors.mean(axis=0), np.where(std > 0, std, 1.0))
+
+    def transform(self, vectors: np.ndarray) -> np.ndarray:
+        return (vectors - self.mean) / self.scale
+
+    def to_dict(self) -> dict:
+        return {"columns": list(self.columns), "mean": self.mean.tolist(), "scale": self.scale.tolist()}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> Standardiser:
+        return cls(tuple(data["columns"]), np.asarray(data["mean"], float), np.asarray(data["scale"], float))
+
+
+def raw_features(chunks: pd.DataFrame, history: pd.DataFrame) -> tuple[pd.DataFrame, Standardiser]:
+    """Standardised padding-masked time means of FEATURES for every chunk.
+
+    Returns the table (chunk_id + one float column per feature, in ``history``'s chunk order) and
+    the standardiser fitted on the rows of ``history`` with ``in_history``.
+    """
+    ids, values, padding = chunk_tensor(chunks)
+    means = pd.DataFrame(masked_time_mean(values, padding), index=ids, columns=list(FEATURES))
+    means = means.reindex(history["chunk_id"].to_numpy())
+    in_history = history["in_history"].to_numpy(dtype=bool)
+    scaler = Standardiser.fit(means.to_numpy()[in_history], FEATURES)
+    table = pd.DataFrame(scaler.transform(means.to_numpy()), columns=list(FEATURES))
+    table.insert(0, "chunk_id", history["chunk_id"].to_numpy())
+    return table, scaler
+
+
+def space_vectors(table: pd.DataFrame, chunk_ids: np.ndarray, name: str) -> np.ndarray:
+    """The float columns of a space table (chunk_id + vector columns), rows in ``chunk_ids`` order.
+
+    A missing chunk, a duplicate chunk id or a non-finite value is a clear error naming the space.
+    """
+    if "chunk_id" not in table.columns:
+        raise ValueError(f"{name}: the table has no chunk_id column")
+    columns = [c for c in table.columns if c != "chunk_id" and pd.api.types.is_float_dtype(table[c])]
+    if not columns:
+        raise ValueError(f"{name}: no float vector columns besides chunk_id")
+    if table["chunk_id"].duplicated().any():
+        raise ValueError(f"{name}: duplicate chunk ids, e.g. "
+                         f"{table.loc[table['chunk_id'].duplicated(), 'chunk_id'].iloc[0]!r}")
+    indexed = table.set_index("chunk_id")[columns]
+    missing = ~pd.Index(chunk_ids).isin(indexed.index)
+    if missing.any():
+        raise ValueError(f"{name}: {int(missing.sum())} chunks have no vector, e.g. "
+                         f"{chunk_ids[missing][0]!r}")
+    vectors = indexed.reindex(chunk_ids).to_numpy(dtype=np.float64)
+    if not np.isfinite(vectors).all():
+        raise ValueError(f"{name}: non-finite values in {int((~np.isfinite(vectors)).any(axis=1).sum())} chunks")
+    return vectors

@@ -1,0 +1,221 @@
+"""The trajectory encoder: a transformer over 50-step chunks with BatchNorm, as in the paper.
+
+Fragkedaki et al. 2024 (METHOD.md §3) after Zerveas et al. 2021: each step's features are projected
+to d_model and scaled by √d_model, a positional encoding is added, then a stack of post-norm encoder
+layers (self-attention with a key-padding mask → residual → BatchNorm; FFN → residual → BatchNorm).
+ReLU of the last layer is the per-step representation; its mean over the real steps is the chunk
+embedding; ReLU → dropout → Linear gives the reconstruction.
+
+Differences from the reference code, all deliberate: BatchNorm statistics and the pooled embedding
+use only non-padded steps (``MaskedBatchNorm1d``), and an optional mask indicator channel tells the
+model which inputs were hidden (on by default; off gives the paper's 602,886 parameters).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+import torch
+from torch import Tensor, nn
+from torch.nn import functional as F
+
+ACTIVATIONS = ("relu", "gelu")
+POSITIONAL_ENCODINGS = ("learnable", "fixed")
+# Sizes that decide the shapes of the parameters: a checkpoint must match them all.
+SIZE_FIELDS = ("n_features", "max_len", "d_model", "n_heads", "n_layers", "d_ff", "mask_channel")
+
+
+@dataclass
+class EncoderConfig:
+    """Every size of the model; the model is built from this and nothing else."""
+
+    n_features: int = 6  # x, y, vx, vy, ax, ay
+    max_len: int = 50  # chunk length d_c
+    d_model: int = 128
+    n_heads: int = 8
+    n_layers: int = 3
+    d_ff: int = 512
+    dropout: float = 0.1
+    activation: str = "relu"
+    positional_encoding: str = "learnable"
+    mask_channel: bool = True  # False = the paper (6 inputs, 602,886 parameters)
+
+    def __post_init__(self) -> None:
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"model.activation={self.activation!r}: expected one of {ACTIVATIONS}")
+        if self.positional_encoding not in POSITIONAL_ENCODINGS:
+            raise ValueError(f"model.positional_encoding={self.positional_encoding!r}: "
+                             f"expected one of {POSITIONAL_ENCODINGS}")
+        if self.d_model % self.n_heads:
+            raise ValueError(f"model.d_model={self.d_model} must be divisible by n_heads={self.n_heads}")
+        for name in ("n_features", "max_len", "d_model", "n_heads", "n_layers", "d_ff"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"model.{name}={getattr(self, name)} must be >= 1")
+
+    @classmethod
+    def from_dict(cls, config: dict) -> EncoderConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(config) - known)
+        if unknown:
+            raise ValueError(f"unknown model setting(s) {unknown}; known: {sorted(known)}")
+        return cls(**config)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @property
+    def n_inputs(self) -> int:
+        """Input channels: the features, plus one mask indicator per feature when enabled."""
+        return self.n_features * (2 if self.mask_channel else 1)
+
+
+def as_padding(mask: Tensor) -> Tensor:
+    """A key-padding mask as bool (True = padded), whether given as bool or as an additive float
+    mask (−inf at padded steps, as ``nn.TransformerEncoder`` passes it to its layers)."""
+    return mask if mask.dtype == torch.bool else mask < 0
+
+
+class MaskedBatchNorm1d(nn.Module):
+    """BatchNorm over the feature axis of (B, L, C) whose batch statistics use only real steps.
+
+    ``nn.BatchNorm1d`` would count padded steps (zeros) in the mean and variance. Here the mean and
+    (biased) variance are taken over positions where ``valid`` is True; the running estimates use
+    the unbiased variance and the same momentum as ``nn.BatchNorm1d``, and the state_dict has the
+    same keys, so without padding it computes exactly what ``nn.BatchNorm1d`` computes.
+    """
+
+    def __init__(self, num_features: int, eps: float = 1e-5, momentum: float = 0.1):
+        super().__init__()
+        self.eps = eps
+        self.momentum = momentum
+        self.weight = nn.Parameter(torch.ones(num_features))
+        self.bias = nn.Parameter(torch.zeros(num_features))
+        self.register_buffer("running_mean", torch.zeros(num_features))
+        self.register_buffer("running_var", torch.ones(num_features))
+        self.register_buffer("num_batches_tracked", torch.tensor(0, dtype=torch.long))
+
+    def forward(self, x: Tensor, valid: Tensor) -> Tensor:
+        # x: (B, L, C), valid: (B, L) bool
+        if self.training:
+            w = valid.unsqueeze(-1).to(x.dtype)  # (B, L, 1)
+            n = w.sum()
+            mean = (x * w).sum(dim=(0, 1)) / n  # (C,)
+            var = ((x - mean).square() * w).sum(dim=(0, 1)) / n  # (C,)
+            with torch.no_grad():
+                unbiased = var * (n / (n - 1).clamp(min=1.0))
+                self.running_mean.lerp_(mean, self.momentum)
+                self.running_var.lerp_(unbiased, self.momentum)
+                self.num_batches_tracked += 1
+        else:
+            mean, var = self.running_mean, self.running_var
+        return (x - mean) * torch.rsqrt(var + self.eps) * self.weight + self.bias
+
+
+class LearnablePositionalEncoding(nn.Module):
+    """A learned vector per position, initialised U(−0.02, 0.02), then dropout."""
+
+    def __init__(self, d_model: int, max_len: int, dropout: float):
+        super().__init__()
+        self.pe = nn.Parameter(torch.empty(max_len, d_model).uniform_(-0.02, 0.02))
+        self.dropout = nn.Dropout(dropout)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.dropout(x + self.pe[: x.size(1)])  # (B, L, D)
+
+
+class FixedPositionalEncoding(nn.Module):
+    """Vaswani's sinusoids (not a parameter, not saved: rebuilt from the sizes), then dropout."""
+
+    def __init__(self, d_model: int, max_len: int, dropout: float):
+        super().__init__()
+        position = torch.arange(max_len).unsqueeze(1)
+        div = torch.exp(torch.arange(0, d_model, 2) * (-math.log(10000.0) / d_model))
+        pe = torch.zeros(max_len, d_model)
+        pe[:, 0::2] = torch.sin(position * div)
+        pe[:, 1::2] = torch.cos(position * div)[:, : d_model // 2]
+        self.register_buffer("pe", pe, persistent=False)
+        self.dropout = nn.Dropout(dropout)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.dropout(x + self.pe[: x.size(1)])
+
+
+class EncoderLayer(nn.Module):
+    """Post-norm transformer layer with BatchNorm: x = BN(x + SA(x)); x = BN(x + FFN(x)).
+
+    Same call signature as ``nn.TransformerEncoderLayer`` (``is_causal`` included), so it also runs
+    inside ``nn.TransformerEncoder``; it needs ``src_key_padding_mask`` for the BatchNorm statistics.
+    """
+
+    def __init__(self, config: EncoderConfig):
+        super().__init__()
+        d, p = config.d_model, config.dropout
+        self.self_attn = nn.MultiheadAttention(d, config.n_heads, dropout=p, batch_first=True)
+        self.dropout1 = nn.Dropout(p)
+        self.norm1 = MaskedBatchNorm1d(d)
+        self.linear1 = nn.Linear(d, config.d_ff)
+        self.activation = nn.ReLU() if config.activation == "relu" else nn.GELU()
+        self.dropout = nn.Dropout(p)
+        self.linear2 = nn.Linear(config.d_ff, d)
+        self.dropout2 = nn.Dropout(p)
+        self.norm2 = MaskedBatchNorm1d(d)
+
+    def forward(self, src: Tensor, src_mask: Tensor | None = None,
+                src_key_padding_mask: Tensor | None = None, is_causal: bool = False) -> Tensor:
+        # src: (B, L, D); src_key_padding_mask: (B, L), True (or −inf) at padded steps
+        if src_key_padding_mask is None:
+            padding = torch.zeros(src.shape[:2], dtype=torch.bool, device=src.device)
+        else:
+            padding = as_padding(src_key_padding_mask)
+        valid = ~padding
+        attended = self.self_attn(src, src, src, attn_mask=src_mask, key_padding_mask=padding,
+                                  need_weights=False, is_causal=is_causal)[0]
+        x = self.norm1(src + self.dropout1(attended), valid)
+        ff = self.linear2(self.dropout(self.activation(self.linear1(x))))  # (B, L, D)
+        return self.norm2(x + self.dropout2(ff), valid)
+
+
+class TrajectoryEncoder(nn.Module):
+    """Masked-value reconstruction model; ``embed`` gives the 128-d behaviour embedding."""
+
+    def __init__(self, config: EncoderConfig):
+        super().__init__()
+        self.config = config
+        self.project_inp = nn.Linear(config.n_inputs, config.d_model)
+        encoding = (LearnablePositionalEncoding if config.positional_encoding == "learnable"
+                    else FixedPositionalEncoding)
+        self.pos_enc = encoding(config.d_model, config.max_len, config.dropout)
+        self.layers = nn.ModuleList(EncoderLayer(config) for _ in range(config.n_layers))
+        self.dropout = nn.Dropout(config.dropout)
+        self.output_layer = nn.Linear(config.d_model, config.n_features)
+
+    def encode(self, values: Tensor, padding: Tensor, mask: Tensor | None = None) -> Tensor:
+        """ReLU of the last layer, (B, L, D). ``values`` (B, L, F) normalised, ``padding`` (B, L)
+        True at padded steps, ``mask`` (B, L, F) True at hidden values (zeroed before the model)."""
+        if values.shape[1] > self.config.max_len or values.shape[2] != self.config.n_features:
+            raise ValueError(f"encoder: input shape {tuple(values.shape)} does not fit the model "
+                             f"(at most {self.config.max_len} steps, {self.config.n_features} features)")
+        if mask is None:
+            mask = torch.zeros_like(values, dtype=torch.bool)
+        x = values.masked_fill(mask, 0.0)
+        if self.config.mask_channel:
+            x = torch.cat([x, mask.to(values.dtype)], dim=-1)  # (B, L, 2F)
+        x = self.project_inp(x) * math.sqrt(self.config.d_model)  # (B, L, D)
+        x = self.pos_enc(x)
+        for layer in self.layers:
+            x = layer(x, src_key_padding_mask=padding)
+        return F.relu(x)
+
+    def forward(self, values: Tensor, padding: Tensor, mask: Tensor | None = None) -> Tensor:
+        """Reconstruction of every value, (B, L, F)."""
+        return self.output_layer(self.dropout(self.encode(values, padding, mask)))
+
+    def embed(self, values: Tensor, padding: Tensor) -> Tensor:
+        """Chunk embeddings (B, D): mean of ``encode`` over the non-padded steps, nothing hidden."""
+        hidden = self.encode(values, padding)  # (B, L, D)
+        valid = (~padding).unsqueeze(-1).to(hidden.dtype)  # (B, L, 1)
+        return (hidden * valid).sum(dim=1) / valid.sum(dim=1).clamp(min=1.0)
+
+    def n_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())

@@ -1,0 +1,174 @@
+"""History chunks for data-driven reachability (METHOD.md §8).
+
+History = the chunks of train and validation tracks (or, in cross-validation, of every track outside
+the fold). Candidates are full chunks. What a selected chunk contributes depends on ``history``:
+
+* ``matched`` (the paper): the chunk itself, rows 0..49;
+* ``continuation``: the 50 rows that start at the chunk's last row (row 49 of chunk j, then rows
+  0..48 of chunk j+1): what followed a similar past. A chunk with fewer rows after it is no
+  candidate (counted).
+
+The reachability core translates chunks to p₀ (``frame: relative``); rotation is done here
+(:func:`rotate_about_start`) with headings from :func:`heading`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+import shapely
+
+from ped_pipeline.trajectories import chunk_tensor
+
+HISTORY_MODES = ("matched", "continuation")
+HEADING_ROWS = 5
+MIN_HEADING_SPEED = 0.2  # m/s
+
+
+@dataclass(frozen=True)
+class HistoryBank:
+    """The full chunks of a set of history tracks as arrays (rows in chunk order).
+
+    Attributes:
+        chunk_id, track_id, intersection: (M,) identifiers.
+        matched: (M, 50, 6) the chunk's own rows (x, y, vx, vy, ax, ay).
+        continuation: (M, 50, 6) row 49 of the chunk and rows 0..48 of the next one (NaN where
+            ``has_continuation`` is False).
+        has_continuation: (M,) whether the next chunk of the same track has ≥ 49 real rows.
+        lines: (M,) shapely LineStrings of the matched chunks' positions (for location filters).
+        bounds: (M, 4) their bounding boxes (xmin, ymin, xmax, ymax).
+        label: (M,) oracle labels, or None.
+    """
+
+    chunk_id: np.ndarray
+    track_id: np.ndarray
+    intersection: np.ndarray
+    matched: np.ndarray
+    continuation: np.ndarray
+    has_continuation: np.ndarray
+    lines: np.ndarray
+    bounds: np.ndarray
+    label: np.ndarray | None = None
+    _by_intersection: dict = field(default_factory=dict, compare=False, repr=False)
+
+    @classmethod
+    def from_chunks(
+        cls,
+        chunks: pd.DataFrame,
+        history_tracks: Iterable[str] | None = None,
+        labels: pd.Series | None = None,
+    ) -> HistoryBank:
+        """Bank of the full chunks of ``history_tracks`` (all tracks when None).
+
+        ``labels``: optional oracle label per chunk id.
+        """
+        data = chunks
+        if history_tracks is not None:
+            data = data[data["track_id"].isin(list(history_tracks))]
+        if data.empty:
+            return cls.empty()
+        data = data.sort_values(["track_id", "chunk_index", "step"], kind="stable")
+        ids, values, padding = chunk_tensor(data)
+        length = values.shape[1]
+        meta = data.iloc[::length]
+        track = meta["track_id"].to_numpy()
+        index = meta["chunk_index"].to_numpy()
+        full = ~padding.any(axis=1)
+        nxt = np.r_[np.arange(1, len(ids)), 0]
+        follows = (track[nxt] == track) & (index[nxt] == index + 1) & (np.arange(len(ids)) < len(ids) - 1)
+        has_cont = full & follows & ~padding[nxt, : length - 1].any(axis=1)
+        cont = np.full_like(values, np.nan)
+        cont[has_cont, 0] = values[has_cont, length - 1]
+        cont[has_cont, 1:] = values[nxt[has_cont], : length - 1]
+        keep = np.flatnonzero(full)
+        pos = values[keep, :, :2]
+        lines = shapely.linestrings(pos.reshape(-1, 2), indices=np.repeat(np.arange(len(keep)), length))
+        bounds = np.column_stack([pos[..., 0].min(1), pos[..., 1].min(1), pos[..., 0].max(1), pos[..., 1].max(1)])
+        label = None
+        if labels is not None:
+            label = labels.reindex(ids[keep]).fillna("unlabeled").to_numpy(dtype=object)
+        return cls(
+            chunk_id=ids[keep],
+            track_id=track[keep],
+            intersection=meta["intersection"].to_numpy()[keep],
+            matched=values[keep],
+            continuation=cont[keep],
+            has_continuation=has_cont[keep],
+            lines=lines,
+            bounds=bounds,
+            label=label,
+        )
+
+    @classmethod
+    def empty(cls) -> HistoryBank:
+        z = np.zeros((0, 50, 6))
+        return cls(np.array([], dtype=object), np.array([], dtype=object), np.array([], dtype=object),
+                   z, z.copy(), np.zeros(0, bool), np.array([], dtype=object), np.zeros((0, 4)))
+
+    def __len__(self) -> int:
+        return len(self.chunk_id)
+
+    def subset(self, index: np.ndarray) -> HistoryBank:
+        """The bank restricted to ``index`` (integer positions or a boolean mask)."""
+        return HistoryBank(
+            self.chunk_id[index], self.track_id[index], self.intersection[index], self.matched[index],
+            self.continuation[index], self.has_continuation[index], self.lines[index],
+            self.bounds[index], None if self.label is None else self.label[index],
+        )
+
+    def of_intersection(self, intersection: str) -> np.ndarray:
+        """Positions of the chunks of ``intersection`` (cached)."""
+        if intersection not in self._by_intersection:
+            self._by_intersection[intersection] = np.flatnonzero(self.intersection == intersection)
+        return self._by_intersection[intersection]
+
+    def history(self, index: np.ndarray, mode: str) -> tuple[np.ndarray, int]:
+        """(K, 50, 4) x, y, vx, vy of the selected chunks for ``mode``, and how many were dropped
+        (``continuation``: chunks without 49 rows after them)."""
+        if mode not in HISTORY_MODES:
+            raise ValueError(f"history must be one of {HISTORY_MODES}, got {mode!r}")
+        index = np.asarray(index, dtype=np.int64)
+        if mode == "matched":
+            return self.matched[index, :, :4], 0
+        ok = index[self.has_continuation[index]]
+        return self.continuation[ok, :, :4], int(len(index) - len(ok))
+
+
+def heading(values: np.ndarray, rows: int = HEADING_ROWS, at: str = "end",
+            min_speed: float = MIN_HEADING_SPEED) -> np.ndarray:
+    """Heading (rad) = direction of the mean measured velocity over the last (or first) ``rows``
+    rows; NaN where that mean speed is below ``min_speed`` (METHOD.md §8).
+
+    ``values``: (..., L, ≥4) with vx, vy in columns 2, 3. ``at``: ``"end"`` or ``"start"``.
+    """
+    v = values[..., -rows:, 2:4] if at == "end" else values[..., :rows, 2:4]
+    mean = v.mean(axis=-2)
+    angle = np.arctan2(mean[..., 1], mean[..., 0])
+    return np.where(np.hypot(mean[..., 0], mean[..., 1]) >= min_speed, angle, np.nan)
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Angles wrapped to [−π, π)."""
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def rotate_about_start(history: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Each chunk (K, L, ≥4) rotated about its row 0 by ``angles`` (K,) (positions, and every
+    further (x, y) column pair such as velocities and accelerations, rotated alike).
+
+    Use with angle = pedestrian heading − heading of the chunk it was matched by; a NaN angle
+    (no heading) leaves the chunk unrotated.
+    """
+    a = np.nan_to_num(np.asarray(angles, dtype=np.float64), nan=0.0)
+    c, s = np.cos(a)[:, None], np.sin(a)[:, None]
+    out = np.array(history, dtype=np.float64, copy=True)
+    origin = out[:, :1, :2].copy()
+    for j in range(0, out.shape[2] - 1, 2):
+        x = out[..., j] - (origin[..., 0] if j == 0 else 0.0)
+        y = out[..., j + 1] - (origin[..., 1] if j == 0 else 0.0)
+        out[..., j] = c * x - s * y + (origin[..., 0] if j == 0 else 0.0)
+        out[..., j + 1] = s * x + c * y + (origin[..., 1] if j == 0 else 0.0)
+    return out

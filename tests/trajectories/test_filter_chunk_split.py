@@ -1,0 +1,99 @@
+"""Filtering, chunking and the split by track on hand-made tables."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from ped_pipeline.trajectories import (
+    FEATURES,
+    chunk_tensor,
+    chunk_tracks,
+    drop_stationary,
+    split_counts,
+    split_tracks,
+)
+
+
+def make_tracks(lengths: dict[str, int], recording: str = "A/r") -> pd.DataFrame:
+    parts = []
+    for name, n in lengths.items():
+        frame = np.arange(n) + 100
+        parts.append(pd.DataFrame({
+            "intersection": recording.split("/")[0], "recording": recording,
+            "track_id": f"{recording}/{name}", "frame": frame, "t": frame * 0.1001,
+            "x": np.arange(n, dtype=float), "y": 1.0, "vx": 1.0, "vy": 0.5, "ax": 0.0, "ay": 0.0,
+        }))
+    return pd.concat(parts, ignore_index=True)
+
+
+def test_stationary_rules():
+    tracks = make_tracks({"still": 5, "only_x": 5, "moving": 5})
+    tracks.loc[tracks["track_id"].str.endswith("still"), ["vx", "vy"]] = 0.0
+    tracks.loc[tracks["track_id"].str.endswith("only_x"), "vy"] = 0.0
+    kept, report = drop_stationary(tracks, "both")
+    assert sorted(kept["track_id"].unique()) == ["A/r/moving", "A/r/only_x"]
+    assert report["tracks_dropped"] == 1 and report["rows_dropped"] == 5
+    kept, report = drop_stationary(tracks, "either")
+    assert kept["track_id"].unique().tolist() == ["A/r/moving"]
+    assert report["dropped_track_ids"] == ["A/r/only_x", "A/r/still"]
+    kept, _ = drop_stationary(tracks, "both", max_speed_below=1.05)
+    assert kept["track_id"].unique().tolist() == ["A/r/moving"]  # only_x never reaches 1.05 m/s
+    with pytest.raises(ValueError, match="stationary_rule='all'"):
+        drop_stationary(tracks, "all")
+
+
+def test_chunks_from_first_sample_padded_and_short_dropped():
+    tracks = make_tracks({"P1": 120, "P2": 101, "P3": 50, "P4": 1})
+    chunks, report = chunk_tracks(tracks, 50, 2)
+    per_track = chunks.drop_duplicates("chunk_id").groupby("track_id").size().to_dict()
+    assert per_track == {"A/r/P1": 3, "A/r/P2": 2, "A/r/P3": 1}  # P2's 101st row and P4 are too short
+    assert report["short_chunks_dropped"] == 2 and report["rows_in_dropped_chunks"] == 2
+    assert report["full_chunks"] == 5 and report["padded_chunks"] == 1
+    assert (chunks.groupby("chunk_id").size() == 50).all()
+    last = chunks[chunks["chunk_id"] == "A/r/P1#2"]
+    assert last["is_padding"].sum() == 30
+    assert (last.loc[last["is_padding"], list(FEATURES)] == 0).all().all()
+    assert (last.loc[last["is_padding"], "frame"] == -1).all()
+    assert last.loc[~last["is_padding"], "frame"].tolist() == list(range(200, 220))
+    second = chunks[chunks["chunk_id"] == "A/r/P1#1"]
+    assert second["x"].tolist() == list(np.arange(50, 100, dtype=float))
+
+
+def test_chunk_tensor_keeps_chunk_order():
+    chunks, _ = chunk_tracks(make_tracks({"P1": 120, "P2": 60}), 50, 2)
+    ids, values, padding = chunk_tensor(chunks.sample(frac=1.0, random_state=0))
+    assert ids.tolist() == ["A/r/P1#0", "A/r/P1#1", "A/r/P1#2", "A/r/P2#0", "A/r/P2#1"]
+    assert values.shape == (5, 50, 6) and padding.shape == (5, 50)
+    assert values[1, 0, 0] == 50.0 and padding[2].sum() == 30 and padding[4].sum() == 40
+    with pytest.raises(ValueError, match="empty"):
+        chunk_tensor(chunks.iloc[:0])
+
+
+@pytest.mark.parametrize(("n", "expected"), [(1, [1, 0, 0]), (2, [2, 0, 0]), (3, [2, 1, 0]),
+                                             (5, [4, 1, 0]), (10, [7, 2, 1]), (49, [34, 10, 5])])
+def test_split_counts_rounding(n, expected):
+    assert split_counts(n, [0.7, 0.2, 0.1]).tolist() == expected
+
+
+def test_split_by_track_stratified_seeded_and_holdouts():
+    tracks = pd.concat([make_tracks({f"P{i}": 3 for i in range(20)}, "A/r1"),
+                        make_tracks({f"P{i}": 3 for i in range(10)}, "B/r2"),
+                        make_tracks({"P0": 3}, "C/held")])
+    fractions = {"train": 0.7, "validation": 0.2, "test": 0.1}
+    split = split_tracks(tracks, fractions, seed=1, test_recordings=["C/*"])
+    assert split["track_id"].is_unique and len(split) == 31
+    counts = split.groupby(["recording", "split"]).size().unstack(fill_value=0)
+    assert counts.loc["A/r1"].tolist() == [2, 14, 4]  # columns sorted: test, train, validation
+    assert counts.loc["B/r2"].tolist() == [1, 7, 2]
+    assert split.loc[split["recording"] == "C/held", "split"].tolist() == ["test"]
+    again = split_tracks(tracks, fractions, seed=1, test_recordings=["C/*"])
+    pd.testing.assert_frame_equal(split, again)
+    other = split_tracks(tracks, fractions, seed=2, test_recordings=["C/*"])
+    assert not split["split"].equals(other["split"])
+    # A recording's split does not depend on the other recordings.
+    alone = split_tracks(tracks[tracks["recording"] == "B/r2"], fractions, seed=1)
+    assert alone.set_index("track_id")["split"].equals(split[split["recording"] == "B/r2"].set_index("track_id")["split"])
+    with pytest.raises(ValueError, match="sum to 1"):
+        split_tracks(tracks, {"train": 0.7, "validation": 0.2, "test": 0.2}, seed=1)
