@@ -67,18 +67,36 @@ def run_kedro() -> Callable[..., subprocess.CompletedProcess]:
     return kedro
 
 
-@pytest.fixture(scope="session")
-def sind_processed(tmp_path_factory, sind_root: Path) -> SimpleNamespace:
-    """A project copy on which ``kedro run --env=sind --pipelines=data_processing`` ran on the sample."""
-    project = copy_project(tmp_path_factory.mktemp("sind") / "project")
-    kedro(project, "run", "--env=sind", "--pipelines=data_processing", f"--params=raw_dir={sind_root}")
-    data = project / "data" / "sind"
+def processed(project: Path, data: Path, **extra) -> SimpleNamespace:
+    """The data_processing outputs of ``project`` below ``data``."""
     return SimpleNamespace(
         project_path=project,
-        env="sind",
         data_root=data,
         tracks=pd.read_parquet(data / "03_primary" / "tracks.parquet"),
         chunks=pd.read_parquet(data / "05_model_input" / "chunks.parquet"),
         track_split=pd.read_parquet(data / "05_model_input" / "track_split.parquet"),
         quarantine=pd.read_parquet(data / "08_reporting" / "quarantine.parquet"),
+        **extra,
     )
+
+
+# A small demo: 40 pedestrians in 2 recordings of 5 min (~300 chunks).
+SMALL_DEMO = "demo.n_pedestrians=40,demo.n_recordings=2,demo.recording_duration_s=300"
+
+
+@pytest.fixture(scope="session")
+def demo_processed(tmp_path_factory) -> SimpleNamespace:
+    """A project copy on which the small demo was generated and run through data_processing."""
+    project = copy_project(tmp_path_factory.mktemp("demo") / "project")
+    kedro(project, "run", "--pipelines=demo_data,data_processing", f"--params={SMALL_DEMO}")
+    data = project / "data"
+    return processed(project, data, env="base", params=SMALL_DEMO,
+                     ground_truth=pd.read_parquet(data / "01_raw/demo/ground_truth_chunks.parquet"))
+
+
+@pytest.fixture(scope="session")
+def sind_processed(tmp_path_factory, sind_root: Path) -> SimpleNamespace:
+    """A project copy on which ``kedro run --env=sind --pipelines=data_processing`` ran on the sample."""
+    project = copy_project(tmp_path_factory.mktemp("sind") / "project")
+    kedro(project, "run", "--env=sind", "--pipelines=data_processing", f"--params=raw_dir={sind_root}")
+    return processed(project, project / "data" / "sind", env="sind")

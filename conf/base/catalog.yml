@@ -56,3 +56,173 @@ data_processing_report:
 
 data_processing_metrics:
   type: kedro_mlflow.io.metrics.MlflowMetricsHistoryDataset
+
+# ---------------------------------------------------------------- cluster
+raw_features:
+  type: pandas.ParquetDataset
+  filepath: ${globals:data_root}/07_model_output/raw_features.parquet
+  metadata:
+    kedro-viz:
+      layer: model_output
+
+raw_feature_standardiser:
+  type: json.JSONDataset
+  filepath: ${globals:data_root}/06_models/raw_feature_standardiser.json
+  metadata:
+    kedro-viz:
+      layer: models
+
+cluster_labels:
+  type: pandas.ParquetDataset
+  filepath: ${globals:data_root}/07_model_output/cluster_labels.parquet
+  metadata:
+    kedro-viz:
+      layer: model_output
+
+raw_cluster_index:
+  type: ped_pipeline.datasets.annoy_index.AnnoyIndexDataset
+  filepath: ${globals:data_root}/06_models/raw_cluster_index.ann
+  metadata:
+    kedro-viz:
+      layer: models
+
+transformer_cluster_index:
+  type: ped_pipeline.datasets.annoy_index.AnnoyIndexDataset
+  filepath: ${globals:data_root}/06_models/transformer_cluster_index.ann
+  metadata:
+    kedro-viz:
+      layer: models
+
+cluster_report:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: json.JSONDataset
+    filepath: ${globals:data_root}/08_reporting/cluster_report.json
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+cluster_metrics:
+  type: kedro_mlflow.io.metrics.MlflowMetricsHistoryDataset
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+raw_pca_figure:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: matplotlib.MatplotlibDataset
+    filepath: ${globals:data_root}/08_reporting/raw_pca.png
+    save_args:
+      dpi: 120
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+transformer_pca_figure:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: matplotlib.MatplotlibDataset
+    filepath: ${globals:data_root}/08_reporting/transformer_pca.png
+    save_args:
+      dpi: 120
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+# ---------------------------------------------------------------- reachability
+intersection_regions:
+  type: json.JSONDataset
+  filepath: ${globals:data_root}/03_primary/intersection_regions.json
+  metadata:
+    kedro-viz:
+      layer: primary
+
+chunk_labels:
+  type: pandas.ParquetDataset
+  filepath: ${globals:data_root}/04_feature/chunk_labels.parquet
+  metadata:
+    kedro-viz:
+      layer: feature
+
+reachability_instances:
+  type: pandas.ParquetDataset
+  filepath: ${globals:data_root}/05_model_input/reachability_instances.parquet
+  metadata:
+    kedro-viz:
+      layer: model_input
+
+reachable_sets:
+  type: pandas.ParquetDataset
+  filepath: ${globals:data_root}/07_model_output/reachable_sets.parquet
+  metadata:
+    kedro-viz:
+      layer: model_output
+
+reachability_summary:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: json.JSONDataset
+    filepath: ${globals:data_root}/08_reporting/reachability_summary.json
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+reachability_summary_table:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: pandas.CSVDataset
+    filepath: ${globals:data_root}/08_reporting/reachability_summary.csv
+    save_args:
+      index: false
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+reachability_summary_markdown:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: text.TextDataset
+    filepath: ${globals:data_root}/08_reporting/reachability_summary.md
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+reachability_metrics:
+  type: kedro_mlflow.io.metrics.MlflowMetricsHistoryDataset
+
+# ---------------------------------------------------------------- demo_data
+# The embedded demo (docs/demo_data.md), always written to the demo folder; its recordings go
+# through raw_recordings (data_processing) only when raw_dir is that folder.
+demo_traffic_lights:
+  type: partitions.PartitionedDataset
+  path: ${globals:data_root}/01_raw/demo
+  filename_suffix: /Traffic_Lights.csv    # key Demo/demo_001 → Demo/demo_001/Traffic_Lights.csv
+  dataset:
+    type: pandas.CSVDataset
+    save_args:
+      index: false
+  metadata:
+    kedro-viz:
+      layer: raw
+
+demo_regions:
+  type: json.JSONDataset
+  filepath: ${globals:data_root}/01_raw/demo/Demo/regions.geojson
+  metadata:
+    kedro-viz:
+      layer: raw
+
+demo_ground_truth_frames:
+  type: pandas.ParquetDataset
+  filepath: ${globals:data_root}/01_raw/demo/ground_truth_frames.parquet
+  metadata:
+    kedro-viz:
+      layer: raw
+
+demo_ground_truth_chunks:
+  type: pandas.ParquetDataset
+  filepath: ${globals:data_root}/01_raw/demo/ground_truth_chunks.parquet
+  metadata:
+    kedro-viz:
+      layer: raw

@@ -6,8 +6,7 @@ intersections:
     map: Changchun/Changchun_Pudong.osm
     regions: conf/sind/regions/Changchun.geojson
   Chongqing:
-    map: Chongqing/NR_ll2.osm
-    regions: conf/sind/regions/Chongqing.geojson
+    map: Chongqing/NR_ll2.osm            # lanelet2 zebra ways give the crosswalks
   Tianjin:
     map: Tianjin/mapfile-Tianjin.osm     # the older map whose relations name the regions
 

@@ -16,18 +16,30 @@ def _chunks(values: dict[str, list[list[float]]], length: int = 3) -> pd.DataFra
         for step in range(length):
             pad = step >= len(real)
             feats = [0.0] * 6 if pad else real[step]
-            rows.append({"chunk_id": chunk_id, "track_id": track_id, "chunk_index": int(index),
-                         "step": step, **dict(zip(FEATURES, feats, strict=True)), "is_padding": pad})
+            rows.append(
+                {
+                    "chunk_id": chunk_id,
+                    "track_id": track_id,
+                    "chunk_index": int(index),
+                    "step": step,
+                    **dict(zip(FEATURES, feats, strict=True)),
+                    "is_padding": pad,
+                }
+            )
     return pd.DataFrame(rows)
 
 
-CHUNKS = _chunks({
-    "r/P1#0": [[1, 2, 3, 4, 5, 6], [3, 4, 5, 6, 7, 8], [5, 6, 7, 8, 9, 10]],
-    "r/P1#1": [[2, 2, 2, 2, 2, 2], [4, 4, 4, 4, 4, 4]],  # one padded step (zeros) at the end
-    "r/P2#0": [[9, 9, 9, 9, 9, 9], [9, 9, 9, 9, 9, 9], [9, 9, 9, 9, 9, 9]],
-    "r/P3#0": [[0, 0, 0, 0, 0, 0], [2, 2, 2, 2, 2, 2], [4, 4, 4, 4, 4, 4]],
-})
-SPLIT = pd.DataFrame({"track_id": ["r/P1", "r/P2", "r/P3"], "split": ["train", "validation", "test"]})
+CHUNKS = _chunks(
+    {
+        "r/P1#0": [[1, 2, 3, 4, 5, 6], [3, 4, 5, 6, 7, 8], [5, 6, 7, 8, 9, 10]],
+        "r/P1#1": [[2, 2, 2, 2, 2, 2], [4, 4, 4, 4, 4, 4]],  # one padded step (zeros) at the end
+        "r/P2#0": [[9, 9, 9, 9, 9, 9], [9, 9, 9, 9, 9, 9], [9, 9, 9, 9, 9, 9]],
+        "r/P3#0": [[0, 0, 0, 0, 0, 0], [2, 2, 2, 2, 2, 2], [4, 4, 4, 4, 4, 4]],
+    }
+)
+SPLIT = pd.DataFrame(
+    {"track_id": ["r/P1", "r/P2", "r/P3"], "split": ["train", "validation", "test"]}
+)
 
 
 def test_padding_is_left_out_of_the_time_mean():

@@ -5,8 +5,13 @@ import pytest
 
 from ped_pipeline.clustering import NOISE, NOT_FITTED, fit_hdbscan, fit_history
 
-PARAMS = {"min_cluster_size": 5, "min_samples": 10, "metric": "euclidean",
-          "cluster_selection_method": "eom", "copy": True}
+PARAMS = {
+    "min_cluster_size": 5,
+    "min_samples": 10,
+    "metric": "euclidean",
+    "cluster_selection_method": "eom",
+    "copy": True,
+}
 
 
 def _blobs(n: int = 60, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -34,11 +39,16 @@ def test_test_chunks_never_influence_the_fit():
     vectors, _ = _blobs()
     in_history = np.arange(len(vectors)) % 7 != 0
     moved = vectors.copy()
-    moved[~in_history] = np.random.default_rng(1).normal(scale=50, size=(int((~in_history).sum()), 2))
-    np.testing.assert_array_equal(fit_history(vectors, in_history, PARAMS),
-                                  fit_history(moved, in_history, PARAMS))
-    np.testing.assert_array_equal(fit_history(vectors, in_history, PARAMS)[in_history],
-                                  fit_hdbscan(vectors[in_history], PARAMS))
+    moved[~in_history] = np.random.default_rng(1).normal(
+        scale=50, size=(int((~in_history).sum()), 2)
+    )
+    np.testing.assert_array_equal(
+        fit_history(vectors, in_history, PARAMS), fit_history(moved, in_history, PARAMS)
+    )
+    np.testing.assert_array_equal(
+        fit_history(vectors, in_history, PARAMS)[in_history],
+        fit_hdbscan(vectors[in_history], PARAMS),
+    )
 
 
 def test_too_little_history_is_a_clear_error():

@@ -20,8 +20,10 @@ LABELS = np.arange(150) % 4  # four clusters, no noise
 IDS = np.array([f"r/P{i}#0" for i in range(150)])
 
 
-@pytest.mark.parametrize(("metric", "scipy_metric"),
-                         [("euclidean", "euclidean"), ("manhattan", "cityblock"), ("angular", "cosine")])
+@pytest.mark.parametrize(
+    ("metric", "scipy_metric"),
+    [("euclidean", "euclidean"), ("manhattan", "cityblock"), ("angular", "cosine")],
+)
 @pytest.mark.parametrize("k", [1, 3])
 def test_exact_neighbours_match_brute_force_in_small_blocks(metric, scipy_metric, k):
     full = cdist(QUERIES, ITEMS, scipy_metric)
@@ -66,7 +68,7 @@ def test_threshold_rejects_far_queries():
     assert a.accepted.tolist() == [True] * 3 + [False] * 3
     assert (a.cluster[3:] == REJECTED).all()
     np.testing.assert_array_equal(a.cluster[:3], LABELS[:3])
-    np.testing.assert_array_equal(a.nearest_cluster[3:], a.nearest_cluster[3:])  # vote is kept
+    assert (a.nearest_cluster[3:] >= 0).all()  # the vote is kept beside the rejection
     assert (a.distance[3:] > 1.0).all()
 
 

@@ -227,7 +227,9 @@ def test_sorted_support_equals_the_direct_sum(rng, q):
         g[:, 3] = [0.0, -1.0]  # angle π/2 after folding
         g[:, 4] = -2.0 * g[:, 5]  # antiparallel pair
     support = SortedSupport2D(g)
-    d = np.vstack([directions(300), g.T[: min(q, 50)], np.zeros((1, 2))])
+    signed_zeros = [[-0.0, 1.0], [0.0, -1.0], [-0.0, -1.0], [1.0, -0.0], [-1.0, -0.0], [-0.0, 0.0]]
+    normals = np.stack([-g[1], g[0]], axis=1)[: min(q, 50)]  # directions on the boundary
+    d = np.vstack([directions(300), g.T[: min(q, 50)], normals, signed_zeros, np.zeros((1, 2))])
     direct = np.abs(d @ g).sum(axis=1)
     got = support(d)
     np.testing.assert_allclose(got, direct, rtol=1e-10, atol=1e-10 * np.abs(g).sum())

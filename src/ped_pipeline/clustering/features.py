@@ -18,26 +18,33 @@ from ped_pipeline.trajectories import FEATURES, SPLITS, chunk_tensor
 HISTORY_SPLITS: tuple[str, ...] = ("train", "validation")
 
 
-def chunk_history(chunks: pd.DataFrame, track_split: pd.DataFrame,
-                  history_splits: Sequence[str] = HISTORY_SPLITS) -> pd.DataFrame:
+def chunk_history(
+    chunks: pd.DataFrame, track_split: pd.DataFrame, history_splits: Sequence[str] = HISTORY_SPLITS
+) -> pd.DataFrame:
     """One row per chunk, in the chunks table's order: chunk_id, track_id, split, in_history.
 
     Every chunk's track must appear in ``track_split`` with a split of ``SPLITS``.
     """
     unknown = set(history_splits) - set(SPLITS)
     if unknown:
-        raise ValueError(f"history_splits {sorted(unknown)} are not splits; expected a subset of {SPLITS}")
+        raise ValueError(
+            f"history_splits {sorted(unknown)} are not splits; expected a subset of {SPLITS}"
+        )
     table = chunks.drop_duplicates("chunk_id")[["chunk_id", "track_id"]].reset_index(drop=True)
     split = track_split.drop_duplicates("track_id").set_index("track_id")["split"]
     table["split"] = split.reindex(table["track_id"]).to_numpy()
     missing = table["split"].isna()
     if missing.any():
-        raise ValueError(f"{int(missing.sum())} chunks belong to tracks absent from track_split, "
-                         f"e.g. {table.loc[missing, 'track_id'].iloc[0]!r}")
+        raise ValueError(
+            f"{int(missing.sum())} chunks belong to tracks absent from track_split, "
+            f"e.g. {table.loc[missing, 'track_id'].iloc[0]!r}"
+        )
     bad = ~table["split"].isin(SPLITS)
     if bad.any():
-        raise ValueError(f"track_split holds splits {sorted(table.loc[bad, 'split'].unique())}; "
-                         f"expected {SPLITS}")
+        raise ValueError(
+            f"track_split holds splits {sorted(table.loc[bad, 'split'].unique())}; "
+            f"expected {SPLITS}"
+        )
     table["in_history"] = table["split"].isin(history_splits)
     return table
 
@@ -70,11 +77,19 @@ class Standardiser:
         return (vectors - self.mean) / self.scale
 
     def to_dict(self) -> dict:
-        return {"columns": list(self.columns), "mean": self.mean.tolist(), "scale": self.scale.tolist()}
+        return {
+            "columns": list(self.columns),
+            "mean": self.mean.tolist(),
+            "scale": self.scale.tolist(),
+        }
 
     @classmethod
     def from_dict(cls, data: dict) -> Standardiser:
-        return cls(tuple(data["columns"]), np.asarray(data["mean"], float), np.asarray(data["scale"], float))
+        return cls(
+            tuple(data["columns"]),
+            np.asarray(data["mean"], float),
+            np.asarray(data["scale"], float),
+        )
 
 
 def raw_features(chunks: pd.DataFrame, history: pd.DataFrame) -> tuple[pd.DataFrame, Standardiser]:
@@ -100,18 +115,25 @@ def space_vectors(table: pd.DataFrame, chunk_ids: np.ndarray, name: str) -> np.n
     """
     if "chunk_id" not in table.columns:
         raise ValueError(f"{name}: the table has no chunk_id column")
-    columns = [c for c in table.columns if c != "chunk_id" and pd.api.types.is_float_dtype(table[c])]
+    columns = [
+        c for c in table.columns if c != "chunk_id" and pd.api.types.is_float_dtype(table[c])
+    ]
     if not columns:
         raise ValueError(f"{name}: no float vector columns besides chunk_id")
     if table["chunk_id"].duplicated().any():
-        raise ValueError(f"{name}: duplicate chunk ids, e.g. "
-                         f"{table.loc[table['chunk_id'].duplicated(), 'chunk_id'].iloc[0]!r}")
+        raise ValueError(
+            f"{name}: duplicate chunk ids, e.g. "
+            f"{table.loc[table['chunk_id'].duplicated(), 'chunk_id'].iloc[0]!r}"
+        )
     indexed = table.set_index("chunk_id")[columns]
     missing = ~pd.Index(chunk_ids).isin(indexed.index)
     if missing.any():
-        raise ValueError(f"{name}: {int(missing.sum())} chunks have no vector, e.g. "
-                         f"{chunk_ids[missing][0]!r}")
+        raise ValueError(
+            f"{name}: {int(missing.sum())} chunks have no vector, e.g. {chunk_ids[missing][0]!r}"
+        )
     vectors = indexed.reindex(chunk_ids).to_numpy(dtype=np.float64)
     if not np.isfinite(vectors).all():
-        raise ValueError(f"{name}: non-finite values in {int((~np.isfinite(vectors)).any(axis=1).sum())} chunks")
+        raise ValueError(
+            f"{name}: non-finite values in {int((~np.isfinite(vectors)).any(axis=1).sum())} chunks"
+        )
     return vectors

@@ -47,7 +47,10 @@ def pca_figure(vectors: np.ndarray, labels: np.ndarray, title: str, seed: int = 
     ax.set_xlabel(f"PC1 ({ratio[0]:.0%})")
     ax.set_ylabel(f"PC2 ({ratio[1]:.0%})")
     ax.set_zlabel(f"PC3 ({ratio[2]:.0%})")
-    ax.set_title(f"{title}: {len(ids)} clusters, {noise.mean():.0%} noise, {len(labels)} chunks"
-                 if len(labels) else title)
+    ax.set_title(
+        f"{title}: {len(ids)} clusters, {noise.mean():.0%} noise, {len(labels)} chunks"
+        if len(labels)
+        else title
+    )
     ax.legend(loc="upper left", fontsize="small")
     return fig

@@ -25,12 +25,16 @@ def fit_hdbscan(vectors: np.ndarray, params: Mapping[str, Any]) -> np.ndarray:
     """
     min_samples = params.get("min_samples") or params.get("min_cluster_size", 5)
     if len(vectors) <= min_samples:
-        raise ValueError(f"HDBSCAN needs more than min_samples={min_samples} history chunks, got "
-                         f"{len(vectors)}; lower cluster.hdbscan.min_samples or add history")
+        raise ValueError(
+            f"HDBSCAN needs more than min_samples={min_samples} history chunks, got "
+            f"{len(vectors)}; lower cluster.hdbscan.min_samples or add history"
+        )
     return HDBSCAN(**dict(params)).fit_predict(vectors).astype(np.int64)
 
 
-def fit_history(vectors: np.ndarray, in_history: np.ndarray, params: Mapping[str, Any]) -> np.ndarray:
+def fit_history(
+    vectors: np.ndarray, in_history: np.ndarray, params: Mapping[str, Any]
+) -> np.ndarray:
     """Labels for all N chunks: HDBSCAN's for the history rows, ``NOT_FITTED`` for the others.
 
     Only ``vectors[in_history]`` reach HDBSCAN, so no other chunk can change a history label.

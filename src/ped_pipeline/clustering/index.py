@@ -72,8 +72,9 @@ class ClusterIndex:
         items = np.full((len(vectors), k), -1, dtype=np.int64)
         distances = np.full((len(vectors), k), np.inf)
         for row, vector in enumerate(vectors):
-            found, dist = self.annoy.get_nns_by_vector(vector.tolist(), k, search_k=self.search_k,
-                                                       include_distances=True)
+            found, dist = self.annoy.get_nns_by_vector(
+                vector.tolist(), k, search_k=self.search_k, include_distances=True
+            )
             items[row, : len(found)] = found
             distances[row, : len(dist)] = dist
         return items, distances
@@ -86,35 +87,59 @@ class ClusterIndex:
 
     def item_vectors(self) -> np.ndarray:
         """The indexed vectors as Annoy stores them (float32 precision), (n, d)."""
-        return np.array([self.annoy.get_item_vector(i) for i in range(len(self))],
-                        dtype=np.float64).reshape(len(self), self.dimension)
+        return np.array(
+            [self.annoy.get_item_vector(i) for i in range(len(self))], dtype=np.float64
+        ).reshape(len(self), self.dimension)
 
     def metadata(self) -> dict[str, Any]:
         """Everything but the Annoy trees, JSON-ready (``AnnoyIndexDataset`` stores it beside them)."""
         return {
-            "dimension": self.dimension, "metric": self.metric, "n_trees": self.n_trees,
-            "search_k": self.search_k, "seed": self.seed, "k_nearest": self.k_nearest,
-            "threshold": self.threshold, "threshold_info": self.threshold_info,
-            "n_items": len(self), "chunk_ids": [str(c) for c in self.chunk_ids],
+            "dimension": self.dimension,
+            "metric": self.metric,
+            "n_trees": self.n_trees,
+            "search_k": self.search_k,
+            "seed": self.seed,
+            "k_nearest": self.k_nearest,
+            "threshold": self.threshold,
+            "threshold_info": self.threshold_info,
+            "n_items": len(self),
+            "chunk_ids": [str(c) for c in self.chunk_ids],
             "clusters": [int(c) for c in self.clusters],
         }
 
     @classmethod
     def from_metadata(cls, annoy: AnnoyIndex, metadata: dict[str, Any]) -> ClusterIndex:
         if annoy.get_n_items() != metadata["n_items"]:
-            raise ValueError(f"the Annoy file holds {annoy.get_n_items()} items, its metadata "
-                             f"{metadata['n_items']}")
-        return cls(annoy=annoy, chunk_ids=np.asarray(metadata["chunk_ids"], dtype=object),
-                   clusters=np.asarray(metadata["clusters"], dtype=np.int64),
-                   metric=metadata["metric"], n_trees=int(metadata["n_trees"]),
-                   search_k=int(metadata["search_k"]), seed=int(metadata["seed"]),
-                   k_nearest=int(metadata["k_nearest"]), threshold=metadata["threshold"],
-                   threshold_info=dict(metadata.get("threshold_info", {})))
+            raise ValueError(
+                f"the Annoy file holds {annoy.get_n_items()} items, its metadata "
+                f"{metadata['n_items']}"
+            )
+        return cls(
+            annoy=annoy,
+            chunk_ids=np.asarray(metadata["chunk_ids"], dtype=object),
+            clusters=np.asarray(metadata["clusters"], dtype=np.int64),
+            metric=metadata["metric"],
+            n_trees=int(metadata["n_trees"]),
+            search_k=int(metadata["search_k"]),
+            seed=int(metadata["seed"]),
+            k_nearest=int(metadata["k_nearest"]),
+            threshold=metadata["threshold"],
+            threshold_info=dict(metadata.get("threshold_info", {})),
+        )
 
 
-def build_index(chunk_ids: Sequence[str], vectors: np.ndarray, labels: np.ndarray, *,
-                n_trees: int = 10, search_k: int = 1000, metric: str = "euclidean", seed: int = 0,
-                n_jobs: int = 1, k_nearest: int = 1) -> ClusterIndex:
+def build_index(
+    chunk_ids: Sequence[str],
+    vectors: np.ndarray,
+    labels: np.ndarray,
+    *,
+    n_trees: int = 10,
+    search_k: int = 1000,
+    metric: str = "euclidean",
+    seed: int = 0,
+    n_jobs: int = 1,
+    k_nearest: int = 1,
+) -> ClusterIndex:
     """An Annoy index over the non-noise rows (label ≥ 0) of ``vectors`` (N, d).
 
     ``n_jobs`` 1 (one build thread) keeps the trees identical from run to run for a given seed.
@@ -131,14 +156,27 @@ def build_index(chunk_ids: Sequence[str], vectors: np.ndarray, labels: np.ndarra
     for item, vector in enumerate(vectors[keep]):
         annoy.add_item(item, vector.tolist())
     annoy.build(int(n_trees), n_jobs=int(n_jobs))
-    return ClusterIndex(annoy=annoy, chunk_ids=np.asarray(chunk_ids, dtype=object)[keep],
-                        clusters=labels[keep], metric=metric, n_trees=int(n_trees),
-                        search_k=int(search_k), seed=int(seed), k_nearest=int(k_nearest))
+    return ClusterIndex(
+        annoy=annoy,
+        chunk_ids=np.asarray(chunk_ids, dtype=object)[keep],
+        clusters=labels[keep],
+        metric=metric,
+        n_trees=int(n_trees),
+        search_k=int(search_k),
+        seed=int(seed),
+        k_nearest=int(k_nearest),
+    )
 
 
-def exact_neighbours(queries: np.ndarray, items: np.ndarray, k: int = 1, metric: str = "euclidean",
-                     exclude: np.ndarray | None = None,
-                     block_elements: int = BLOCK_ELEMENTS) -> tuple[np.ndarray, np.ndarray]:
+def exact_neighbours(
+    queries: np.ndarray,
+    items: np.ndarray,
+    k: int = 1,
+    metric: str = "euclidean",
+    *,
+    exclude: np.ndarray | None = None,
+    block_elements: int = BLOCK_ELEMENTS,
+) -> tuple[np.ndarray, np.ndarray]:
     """Brute-force k nearest items (M, k) and distances (M, k), nearest first, in Annoy's metrics.
 
     ``exclude[i]`` ≥ 0 removes that item from query i's candidates (leave-one-out). Queries are
@@ -170,8 +208,11 @@ def exact_neighbours(queries: np.ndarray, items: np.ndarray, k: int = 1, metric:
             own = np.asarray(exclude[start : start + rows])
             hit = np.flatnonzero(own >= 0)
             dist[hit, own[hit]] = np.inf
-        part = np.argpartition(dist, kk - 1, axis=1)[:, :kk] if kk < n_items else \
-            np.broadcast_to(np.arange(n_items), (len(block), n_items)).copy()
+        part = (
+            np.argpartition(dist, kk - 1, axis=1)[:, :kk]
+            if kk < n_items
+            else np.broadcast_to(np.arange(n_items), (len(block), n_items)).copy()
+        )
         part_dist = np.take_along_axis(dist, part, axis=1)
         order = np.argsort(part_dist, axis=1, kind="stable")
         out_items[start : start + len(block), :kk] = np.take_along_axis(part, order, axis=1)
@@ -180,8 +221,12 @@ def exact_neighbours(queries: np.ndarray, items: np.ndarray, k: int = 1, metric:
     return out_items, out_dist
 
 
-def leave_one_out_distances(vectors: np.ndarray, indexed: np.ndarray, metric: str = "euclidean",
-                            block_elements: int = BLOCK_ELEMENTS) -> np.ndarray:
+def leave_one_out_distances(
+    vectors: np.ndarray,
+    indexed: np.ndarray,
+    metric: str = "euclidean",
+    block_elements: int = BLOCK_ELEMENTS,
+) -> np.ndarray:
     """For each history vector (N, d): distance to the nearest *other* indexed vector, (N,).
 
     ``indexed`` (N,) marks the rows that are in the index (non-noise); a noise row's nearest indexed
@@ -190,13 +235,20 @@ def leave_one_out_distances(vectors: np.ndarray, indexed: np.ndarray, metric: st
     """
     indexed = np.asarray(indexed, dtype=bool)
     position = np.where(indexed, np.cumsum(indexed) - 1, -1)
-    _, dist = exact_neighbours(vectors, np.asarray(vectors)[indexed], 1, metric, exclude=position,
-                               block_elements=block_elements)
+    _, dist = exact_neighbours(
+        vectors,
+        np.asarray(vectors)[indexed],
+        1,
+        metric,
+        exclude=position,
+        block_elements=block_elements,
+    )
     return dist[:, 0]
 
 
-def threshold_from_rule(rule: str, loo_distances: np.ndarray, percentile: float = 99.0,
-                        fixed_value: float = 3.0) -> tuple[float | None, dict[str, Any]]:
+def threshold_from_rule(
+    rule: str, loo_distances: np.ndarray, percentile: float = 99.0, fixed_value: float = 3.0
+) -> tuple[float | None, dict[str, Any]]:
     """The rejection threshold of one space and a record of how it was set.
 
     ``loo_percentile``: that percentile of the finite leave-one-out distances (the default, 99);
@@ -209,8 +261,12 @@ def threshold_from_rule(rule: str, loo_distances: np.ndarray, percentile: float 
     info: dict[str, Any] = {"rule": rule, "loo_distance_n": int(len(finite))}
     if len(finite):
         q = np.percentile(finite, [50, 90, 99, 100])
-        info["loo_distance_quantiles"] = {"p50": float(q[0]), "p90": float(q[1]),
-                                          "p99": float(q[2]), "max": float(q[3])}
+        info["loo_distance_quantiles"] = {
+            "p50": float(q[0]),
+            "p90": float(q[1]),
+            "p99": float(q[2]),
+            "max": float(q[3]),
+        }
     if rule == "fixed":
         value: float | None = float(fixed_value)
         info["fixed_value"] = value
@@ -227,18 +283,30 @@ def threshold_from_rule(rule: str, loo_distances: np.ndarray, percentile: float 
     return value, info
 
 
-def assign_exact(queries: np.ndarray, items: np.ndarray, clusters: np.ndarray,
-                 chunk_ids: np.ndarray, k: int = 1, metric: str = "euclidean",
-                 threshold: float | None = None,
-                 block_elements: int = BLOCK_ELEMENTS) -> Assignment:
+def assign_exact(
+    queries: np.ndarray,
+    items: np.ndarray,
+    clusters: np.ndarray,
+    chunk_ids: np.ndarray,
+    *,
+    k: int = 1,
+    metric: str = "euclidean",
+    threshold: float | None = None,
+    block_elements: int = BLOCK_ELEMENTS,
+) -> Assignment:
     """``ClusterIndex.assign`` with exact numpy neighbours instead of Annoy's (the reference)."""
     found, dist = exact_neighbours(queries, items, k, metric, block_elements=block_elements)
-    return _assignment(found, dist, np.asarray(clusters), np.asarray(chunk_ids, dtype=object),
-                       threshold)
+    return _assignment(
+        found, dist, np.asarray(clusters), np.asarray(chunk_ids, dtype=object), threshold
+    )
 
 
-def compare_with_exact(index: ClusterIndex, queries: np.ndarray, items: np.ndarray | None = None,
-                       block_elements: int = BLOCK_ELEMENTS) -> tuple[Assignment, dict[str, Any]]:
+def compare_with_exact(
+    index: ClusterIndex,
+    queries: np.ndarray,
+    items: np.ndarray | None = None,
+    block_elements: int = BLOCK_ELEMENTS,
+) -> tuple[Assignment, dict[str, Any]]:
     """Annoy's assignment of ``queries`` and how well it matches the exact one.
 
     ``items`` are the indexed vectors in item order (default: as Annoy stores them). Returns the
@@ -247,9 +315,13 @@ def compare_with_exact(index: ClusterIndex, queries: np.ndarray, items: np.ndarr
     """
     queries = np.asarray(queries, dtype=np.float64).reshape(-1, index.dimension)
     annoy = index.assign(queries)
-    summary: dict[str, Any] = {"n_queries": int(len(queries)), "k_nearest": index.k_nearest,
-                               "search_k": index.search_k, "n_trees": index.n_trees,
-                               "threshold": index.threshold}
+    summary: dict[str, Any] = {
+        "n_queries": int(len(queries)),
+        "k_nearest": index.k_nearest,
+        "search_k": index.search_k,
+        "n_trees": index.n_trees,
+        "threshold": index.threshold,
+    }
     if len(queries) == 0:
         summary["note"] = "no queries (no test chunks)"
         return annoy, summary
@@ -258,21 +330,36 @@ def compare_with_exact(index: ClusterIndex, queries: np.ndarray, items: np.ndarr
         summary["share_beyond_threshold"] = 1.0
         return annoy, summary
     items = index.item_vectors() if items is None else items
-    exact = assign_exact(queries, items, index.clusters, index.chunk_ids, index.k_nearest,
-                         index.metric, index.threshold, block_elements)
-    summary.update({
-        "agreement": float((annoy.nearest_cluster == exact.nearest_cluster).mean()),
-        "same_item": float((annoy.chunk_id == exact.chunk_id).mean()),
-        "share_beyond_threshold": float((~annoy.accepted).mean()),
-        "share_beyond_threshold_exact": float((~exact.accepted).mean()),
-        "mean_distance": float(annoy.distance.mean()),
-        "mean_distance_exact": float(exact.distance.mean()),
-    })
+    exact = assign_exact(
+        queries,
+        items,
+        index.clusters,
+        index.chunk_ids,
+        k=index.k_nearest,
+        metric=index.metric,
+        threshold=index.threshold,
+        block_elements=block_elements,
+    )
+    summary.update(
+        {
+            "agreement": float((annoy.nearest_cluster == exact.nearest_cluster).mean()),
+            "same_item": float((annoy.chunk_id == exact.chunk_id).mean()),
+            "share_beyond_threshold": float((~annoy.accepted).mean()),
+            "share_beyond_threshold_exact": float((~exact.accepted).mean()),
+            "mean_distance": float(annoy.distance.mean()),
+            "mean_distance_exact": float(exact.distance.mean()),
+        }
+    )
     return annoy, summary
 
 
-def _assignment(items: np.ndarray, distances: np.ndarray, clusters: np.ndarray,
-                chunk_ids: np.ndarray, threshold: float | None) -> Assignment:
+def _assignment(
+    items: np.ndarray,
+    distances: np.ndarray,
+    clusters: np.ndarray,
+    chunk_ids: np.ndarray,
+    threshold: float | None,
+) -> Assignment:
     """The k-nearest majority vote (k = 1: the nearest item's cluster) and the threshold."""
     valid = items >= 0
     labels = np.where(valid, clusters[np.where(valid, items, 0)] if len(clusters) else -1, REJECTED)
@@ -286,12 +373,19 @@ def _assignment(items: np.ndarray, distances: np.ndarray, clusters: np.ndarray,
     nearest_cluster = np.where(found, np.take_along_axis(labels, winner, axis=1)[:, 0], REJECTED)
     distance = np.where(found, np.take_along_axis(distances, winner, axis=1)[:, 0], np.inf)
     item = np.take_along_axis(items, winner, axis=1)[:, 0]
-    chunk_id = np.where(found, np.asarray(chunk_ids, dtype=object)[np.where(found, item, 0)]
-                        if len(chunk_ids) else None, None)
+    chunk_id = np.where(
+        found,
+        np.asarray(chunk_ids, dtype=object)[np.where(found, item, 0)] if len(chunk_ids) else None,
+        None,
+    )
     accepted = found & (distance <= threshold if threshold is not None else True)
-    return Assignment(nearest_cluster=nearest_cluster.astype(np.int64), distance=distance,
-                      chunk_id=chunk_id, accepted=accepted,
-                      cluster=np.where(accepted, nearest_cluster, REJECTED).astype(np.int64))
+    return Assignment(
+        nearest_cluster=nearest_cluster.astype(np.int64),
+        distance=distance,
+        chunk_id=chunk_id,
+        accepted=accepted,
+        cluster=np.where(accepted, nearest_cluster, REJECTED).astype(np.int64),
+    )
 
 
 def _as_queries(vectors: np.ndarray, dimension: int) -> np.ndarray:

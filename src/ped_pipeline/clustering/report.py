@@ -33,8 +33,13 @@ def cluster_summary(labels: np.ndarray) -> dict[str, Any]:
     }
 
 
-def silhouette_non_noise(vectors: np.ndarray, labels: np.ndarray, metric: str = "euclidean",
-                         max_points: int | None = None, seed: int = 0) -> dict[str, Any]:
+def silhouette_non_noise(
+    vectors: np.ndarray,
+    labels: np.ndarray,
+    metric: str = "euclidean",
+    max_points: int | None = None,
+    seed: int = 0,
+) -> dict[str, Any]:
     """Silhouette coefficient of the non-noise points (None, with the reason, when undefined).
 
     ``max_points`` scores a seeded random sample of that size (the score costs O(n²) time; sklearn
@@ -44,11 +49,19 @@ def silhouette_non_noise(vectors: np.ndarray, labels: np.ndarray, metric: str = 
     keep = labels != NOISE
     n_labels = len(np.unique(labels[keep]))
     if n_labels < 2 or n_labels >= keep.sum():
-        return {"silhouette": None, "silhouette_points": int(keep.sum()),
-                "silhouette_note": f"undefined for {n_labels} clusters on {int(keep.sum())} points"}
+        return {
+            "silhouette": None,
+            "silhouette_points": int(keep.sum()),
+            "silhouette_note": f"undefined for {n_labels} clusters on {int(keep.sum())} points",
+        }
     sample = max_points if max_points and max_points < keep.sum() else None
-    value = silhouette_score(np.asarray(vectors)[keep], labels[keep], metric=metric,
-                             sample_size=sample, random_state=seed)
+    value = silhouette_score(
+        np.asarray(vectors)[keep],
+        labels[keep],
+        metric=metric,
+        sample_size=sample,
+        random_state=seed,
+    )
     return {"silhouette": float(value), "silhouette_points": int(sample or keep.sum())}
 
 
@@ -58,8 +71,9 @@ def purity(labels: np.ndarray, truth: np.ndarray) -> float:
     return float(table.max(axis=1).sum() / table.to_numpy().sum())
 
 
-def ground_truth_scores(labels: np.ndarray, truth: np.ndarray, n_random: int = 10,
-                        seed: int = 0) -> dict[str, Any]:
+def ground_truth_scores(
+    labels: np.ndarray, truth: np.ndarray, n_random: int = 10, seed: int = 0
+) -> dict[str, Any]:
     """ARI and purity of ``labels`` against ``truth`` on the non-noise points, each beside the
     mean (and std) over ``n_random`` seeded random relabellings that keep every cluster's size.
     """
@@ -74,7 +88,9 @@ def ground_truth_scores(labels: np.ndarray, truth: np.ndarray, n_random: int = 1
     rng = np.random.default_rng(seed)
     shuffled = [rng.permutation(labels) for _ in range(n_random)]
     for name, score in (("ari", adjusted_rand_score), ("purity", purity)):
-        baseline = np.array([score(truth, s) if name == "ari" else score(s, truth) for s in shuffled])
+        baseline = np.array(
+            [score(truth, s) if name == "ari" else score(s, truth) for s in shuffled]
+        )
         out[name] = float(score(truth, labels) if name == "ari" else score(labels, truth))
         out[f"{name}_random_mean"] = float(baseline.mean()) if n_random else None
         out[f"{name}_random_std"] = float(baseline.std()) if n_random else None
@@ -82,20 +98,31 @@ def ground_truth_scores(labels: np.ndarray, truth: np.ndarray, n_random: int = 1
     return out
 
 
-def ground_truth_report(chunk_ids: np.ndarray, labels: np.ndarray, ground_truth: pd.DataFrame,
-                        columns: list[str], n_random: int = 10, seed: int = 0) -> dict[str, Any]:
+def ground_truth_report(
+    chunk_ids: np.ndarray,
+    labels: np.ndarray,
+    ground_truth: pd.DataFrame,
+    columns: list[str],
+    *,
+    n_random: int = 10,
+    seed: int = 0,
+) -> dict[str, Any]:
     """Scores against each ground-truth column, joined on chunk_id; says so when nothing joins."""
     truth = ground_truth.drop_duplicates("chunk_id").set_index("chunk_id")
     joined = truth.reindex(np.asarray(chunk_ids, dtype=object))
     matched = joined.index.isin(truth.index)
     if not matched.any():
         return {"available": False, "note": NO_GROUND_TRUTH}
-    report: dict[str, Any] = {"available": True, "chunks_with_truth": int(matched.sum()),
-                              "chunks_without_truth": int((~matched).sum())}
+    report: dict[str, Any] = {
+        "available": True,
+        "chunks_with_truth": int(matched.sum()),
+        "chunks_without_truth": int((~matched).sum()),
+    }
     for column in columns:
         if column not in truth.columns:
             report[column] = {"note": f"the ground truth has no column {column!r}"}
             continue
-        report[column] = ground_truth_scores(labels[matched], joined[column].to_numpy()[matched],
-                                             n_random, seed)
+        report[column] = ground_truth_scores(
+            labels[matched], joined[column].to_numpy()[matched], n_random, seed
+        )
     return report

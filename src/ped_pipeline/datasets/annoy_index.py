@@ -29,8 +29,13 @@ FORMAT_VERSION = 1
 class AnnoyIndexDataset(AbstractVersionedDataset[ClusterIndex, ClusterIndex]):
     """Saves and loads a :class:`~ped_pipeline.clustering.index.ClusterIndex`."""
 
-    def __init__(self, filepath: str, prefault: bool = False, version: Version | None = None,
-                 metadata: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        filepath: str,
+        prefault: bool = False,
+        version: Version | None = None,
+        metadata: dict[str, Any] | None = None,
+    ) -> None:
         super().__init__(PurePosixPath(Path(filepath).as_posix()), version)
         self._prefault = prefault
         self.metadata = metadata
@@ -46,8 +51,10 @@ class AnnoyIndexDataset(AbstractVersionedDataset[ClusterIndex, ClusterIndex]):
             raise DatasetError(f"{self}: expected {path} and {sidecar}")
         meta = json.loads(sidecar.read_text())
         if meta.get("format_version") != FORMAT_VERSION:
-            raise DatasetError(f"{sidecar}: format_version {meta.get('format_version')!r}, "
-                               f"this code reads {FORMAT_VERSION}")
+            raise DatasetError(
+                f"{sidecar}: format_version {meta.get('format_version')!r}, "
+                f"this code reads {FORMAT_VERSION}"
+            )
         annoy = AnnoyIndex(int(meta["dimension"]), meta["metric"])
         annoy.load(str(path), prefault=self._prefault)
         try:
@@ -76,4 +83,8 @@ class AnnoyIndexDataset(AbstractVersionedDataset[ClusterIndex, ClusterIndex]):
         return Path(str(path)).is_file() and self._sidecar(path).is_file()
 
     def _describe(self) -> dict[str, Any]:
-        return {"filepath": str(self._filepath), "prefault": self._prefault, "version": self._version}
+        return {
+            "filepath": str(self._filepath),
+            "prefault": self._prefault,
+            "version": self._version,
+        }

@@ -17,7 +17,9 @@ class RecordingsDataset(AbstractDataset[dict[str, pd.DataFrame], dict[str, Calla
     ``path`` when the suffix is a whole file name (SinD: ``Chongqing/6_22_NR_1``), else the file's
     path without extension (xy files: ``eth/seq_01``). ``load`` returns one lazy loader per
     recording, giving the file's text, so that one unreadable file can be reported, not fatal.
-    ``save`` writes each DataFrame as ``<path>/<key>/<filename_suffix>`` (used by the demo).
+    ``save`` writes each DataFrame as ``<path>/<key>/<filename_suffix>`` (used by the demo) and
+    removes the track files of recordings it no longer holds, so a smaller demo leaves no stale
+    recordings behind; saving an empty dict touches nothing.
     """
 
     def __init__(self, path: str, filename_suffix: str = "Ped_smoothed_tracks.csv",
@@ -26,14 +28,17 @@ class RecordingsDataset(AbstractDataset[dict[str, pd.DataFrame], dict[str, Calla
         self._suffix = filename_suffix
         self.metadata = metadata
 
-    def _files(self) -> dict[str, Path]:
-        if not self._path.is_dir():
-            raise DatasetError(f"raw_dir '{self._path}' does not exist or is not a folder")
+    def _found(self) -> dict[str, Path]:
         names = sorted(
             p for p in self._path.rglob(f"*{self._suffix}")
             if p.is_file() and not any(part.startswith(".") for part in p.relative_to(self._path).parts)
         )
-        files = {self._key(p): p for p in names}
+        return {self._key(p): p for p in names}
+
+    def _files(self) -> dict[str, Path]:
+        if not self._path.is_dir():
+            raise DatasetError(f"raw_dir '{self._path}' does not exist or is not a folder")
+        files = self._found()
         if not files:
             wanted = f"a file named '{self._suffix}'" if self._suffix else "any file"
             raise DatasetError(f"raw_dir '{self._path}' holds no recording ({wanted} below it)")
@@ -49,6 +54,10 @@ class RecordingsDataset(AbstractDataset[dict[str, pd.DataFrame], dict[str, Calla
         return {key: (lambda p=path: p.read_text()) for key, path in self._files().items()}
 
     def save(self, data: dict[str, pd.DataFrame]) -> None:
+        if data and self._path.is_dir():
+            for key, stale in self._found().items():
+                if key not in data:
+                    stale.unlink()
         for key, frame in data.items():
             target = self._path / key / self._suffix
             target.parent.mkdir(parents=True, exist_ok=True)

@@ -34,7 +34,10 @@ class Geometry:
     arm_length: float = 35.0  # extent of roads and sidewalks from the centre
 
     def __post_init__(self) -> None:
-        if min(self.road_half_width, self.crosswalk_width, self.sidewalk_width) <= 0 or self.gap < 0:
+        if (
+            min(self.road_half_width, self.crosswalk_width, self.sidewalk_width) <= 0
+            or self.gap < 0
+        ):
             raise ValueError(f"demo geometry: sizes must be positive, got {self}")
         if self.arm_length < self.crosswalk_far + self.sidewalk_width + 10.0:
             raise ValueError(
@@ -67,14 +70,20 @@ def rotate_quarter(points: np.ndarray, quarter_turns: np.ndarray | int) -> np.nd
     return np.stack([c * x - s * y, s * x + c * y], axis=-1)
 
 
-def to_world(points: np.ndarray, quarter_turns: np.ndarray | int, mirror: np.ndarray | bool,
-             geometry: Geometry) -> np.ndarray:
+def to_world(
+    points: np.ndarray,
+    quarter_turns: np.ndarray | int,
+    mirror: np.ndarray | bool,
+    geometry: Geometry,
+) -> np.ndarray:
     """Canonical points (n, ..., 2) → ground frame: mirror x (where ``mirror``), rotate, translate."""
     mirror = np.asarray(mirror, dtype=bool)
     sign = np.where(mirror, -1.0, 1.0)
     sign = np.reshape(sign, np.shape(sign) + (1,) * (points.ndim - 1 - np.ndim(sign)))
     flipped = np.stack([sign * points[..., 0], points[..., 1]], axis=-1)
-    return rotate_quarter(flipped, np.asarray(quarter_turns)) + np.asarray(geometry.center, dtype=float)
+    return rotate_quarter(flipped, np.asarray(quarter_turns)) + np.asarray(
+        geometry.center, dtype=float
+    )
 
 
 def _box(x0: float, y0: float, x1: float, y1: float) -> list[list[float]]:
@@ -91,8 +100,17 @@ def canonical_regions(geometry: Geometry) -> dict[str, list[np.ndarray]]:
         "road": np.array(_box(-hw, far, hw, length)),
     }
     # North-west corner: strip along arm N's west kerb plus strip along arm W's north kerb.
-    corner = np.array([[-hw, hw], [-hw, length], [-hw - sw, length], [-hw - sw, hw + sw],
-                       [-length, hw + sw], [-length, hw], [-hw, hw]])
+    corner = np.array(
+        [
+            [-hw, hw],
+            [-hw, length],
+            [-hw - sw, length],
+            [-hw - sw, hw + sw],
+            [-length, hw + sw],
+            [-length, hw],
+            [-hw, hw],
+        ]
+    )
     rings: dict[str, list[np.ndarray]] = {"intersection": [np.array(_box(-hw, -hw, hw, hw))]}
     for kind in ("gap", "road"):
         rings[kind] = [rotate_quarter(north[kind], q) for q in range(4)]
@@ -109,14 +127,21 @@ def regions_geojson(geometry: Geometry, name: str = "Demo") -> dict:
     for key, rings in canonical_regions(geometry).items():
         kind, _, arm = key.partition(":")
         polygons = [[np.round(ring + offset, 6).tolist()] for ring in rings]
-        shape = ({"type": "Polygon", "coordinates": polygons[0]} if len(polygons) == 1
-                 else {"type": "MultiPolygon", "coordinates": polygons})
+        shape = (
+            {"type": "Polygon", "coordinates": polygons[0]}
+            if len(polygons) == 1
+            else {"type": "MultiPolygon", "coordinates": polygons}
+        )
         properties = {"region": kind, **({"arm": arm} if arm else {})}
         features.append({"type": "Feature", "properties": properties, "geometry": shape})
     return {
         "type": "FeatureCollection",
-        "properties": {"name": name, "center": [float(c) for c in geometry.center],
-                       "units": "m", "frame": "ground frame of the demo recordings"},
+        "properties": {
+            "name": name,
+            "center": [float(c) for c in geometry.center],
+            "units": "m",
+            "frame": "ground frame of the demo recordings",
+        },
         "features": features,
     }
 
@@ -139,8 +164,11 @@ def validate_regions(regions: dict) -> list[str]:
     if regions.get("type") != "FeatureCollection":
         problems.append("type is not FeatureCollection")
     center = regions.get("properties", {}).get("center")
-    if not (isinstance(center, list) and len(center) == 2
-            and all(isinstance(c, int | float) for c in center)):
+    if not (
+        isinstance(center, list)
+        and len(center) == 2
+        and all(isinstance(c, int | float) for c in center)
+    ):
         problems.append("properties.center is not [x, y]")
     features = regions.get("features")
     if not isinstance(features, list) or not features:
@@ -154,7 +182,9 @@ def validate_regions(regions: dict) -> list[str]:
             problems.append(f"feature {i}: geometry is not a Polygon or MultiPolygon")
             continue
         if properties.get("region") not in REGION_KINDS:
-            problems.append(f"feature {i}: region {properties.get('region')!r} not in {REGION_KINDS}")
+            problems.append(
+                f"feature {i}: region {properties.get('region')!r} not in {REGION_KINDS}"
+            )
         if properties.get("region") == "crosswalk" and properties.get("arm") not in ARMS:
             problems.append(f"feature {i}: crosswalk without arm in {ARMS}")
         shape = shapely.geometry.shape(geometry)

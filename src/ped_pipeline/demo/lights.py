@@ -16,7 +16,8 @@ import pandas as pd
 
 from ped_pipeline.demo.intersection import ARMS
 
-DT = 0.1001
+DT = 0.1001  # s, SinD's sample period (METHOD.md §2)
+MS_PER_FRAME = 100.1001  # SinD's timestamps: timestamp_ms = frame × 100.1001
 RED, GREEN, YELLOW = 0, 1, 3  # SinD's light states
 VEHICLE_LIGHTS = ("Vehicle Traffic light NS", "Vehicle Traffic light EW")
 PEDESTRIAN_LIGHTS = tuple(f"Pedestrian Traffic light {arm}" for arm in ARMS)
@@ -40,9 +41,13 @@ class SignalPlan:
     def __post_init__(self) -> None:
         half = self.cycle_s / 2
         if self.vehicle_yellow_s + self.all_red_s >= half:
-            raise ValueError(f"demo lights: yellow + all-red must be shorter than half the cycle ({half} s)")
+            raise ValueError(
+                f"demo lights: yellow + all-red must be shorter than half the cycle ({half} s)"
+            )
         if self.pedestrian_green_s + self.pedestrian_flash_s > half - self.all_red_s:
-            raise ValueError("demo lights: pedestrian green + flashing must end before the all-red of the stage")
+            raise ValueError(
+                "demo lights: pedestrian green + flashing must end before the all-red of the stage"
+            )
         if self.pedestrian_green_s < 5.0:
             raise ValueError("demo lights: pedestrian_green_s must be at least 5 s")
 
@@ -64,27 +69,37 @@ class SignalPlan:
         f = self.frames
         return (np.asarray(offset) + np.asarray(stage) * f["stage"]) % f["cycle"]
 
-    def pedestrian_state(self, arm: np.ndarray | int, frame: np.ndarray, offset: np.ndarray | int) -> np.ndarray:
+    def pedestrian_state(
+        self, arm: np.ndarray | int, frame: np.ndarray, offset: np.ndarray | int
+    ) -> np.ndarray:
         """State (0 red, 1 green, 3 flashing) of the crosswalk light of ``arm`` at ``frame``."""
         f = self.frames
         into = (np.asarray(frame) - self.stage_start(stage_of_arm(arm), offset)) % f["cycle"]
-        return np.where(into < f["pedestrian_green"], GREEN,
-                        np.where(into < f["pedestrian_green"] + f["pedestrian_flash"], YELLOW, RED))
+        return np.where(
+            into < f["pedestrian_green"],
+            GREEN,
+            np.where(into < f["pedestrian_green"] + f["pedestrian_flash"], YELLOW, RED),
+        )
 
     def vehicle_state(self, stage: int, frame: np.ndarray, offset: int) -> np.ndarray:
         """State of the vehicle light of ``stage`` (0 north–south, 1 east–west) at ``frame``."""
         f = self.frames
         into = (np.asarray(frame) - self.stage_start(stage, offset)) % f["cycle"]
         green_end = f["stage"] - f["vehicle_yellow"] - f["all_red"]
-        return np.where(into < green_end, GREEN,
-                        np.where(into < green_end + f["vehicle_yellow"], YELLOW, RED))
+        return np.where(
+            into < green_end, GREEN, np.where(into < green_end + f["vehicle_yellow"], YELLOW, RED)
+        )
 
     def states(self, frames: np.ndarray, offset: int) -> pd.DataFrame:
         """One column per light (``VEHICLE_LIGHTS`` then ``PEDESTRIAN_LIGHTS``) at ``frames``."""
-        columns = {name: self.vehicle_state(stage, frames, offset)
-                   for stage, name in enumerate(VEHICLE_LIGHTS)}
-        columns |= {name: self.pedestrian_state(arm, frames, offset)
-                    for arm, name in enumerate(PEDESTRIAN_LIGHTS)}
+        columns = {
+            name: self.vehicle_state(stage, frames, offset)
+            for stage, name in enumerate(VEHICLE_LIGHTS)
+        }
+        columns |= {
+            name: self.pedestrian_state(arm, frames, offset)
+            for arm, name in enumerate(PEDESTRIAN_LIGHTS)
+        }
         return pd.DataFrame(columns).astype(np.int64)
 
     def table(self, n_frames: int, offset: int) -> pd.DataFrame:
@@ -98,12 +113,18 @@ class SignalPlan:
         changed = np.ones(n_frames, dtype=bool)
         changed[1:] = (states[1:] != states[:-1]).any(axis=1)
         rows = frames[changed]
-        table = pd.DataFrame({"RawFrameID": 3 * rows, "timestamp(ms)": rows * (DT * 1000.0)})
+        table = pd.DataFrame({"RawFrameID": 3 * rows, "timestamp(ms)": rows * MS_PER_FRAME})
         lights = pd.DataFrame(states[changed], columns=[*VEHICLE_LIGHTS, *PEDESTRIAN_LIGHTS])
         return pd.concat([table, lights], axis=1)
 
-    def green_starts(self, arm: np.ndarray, offset: np.ndarray, first_frame: np.ndarray,
-                     last_frame: np.ndarray, pick: np.ndarray) -> np.ndarray:
+    def green_starts(
+        self,
+        arm: np.ndarray,
+        offset: np.ndarray,
+        first_frame: np.ndarray,
+        last_frame: np.ndarray,
+        pick: np.ndarray,
+    ) -> np.ndarray:
         """Frames at which the crosswalk light of each ``arm`` turns green, one per row.
 
         Row i gets the green start inside [first_frame_i, last_frame_i] chosen by ``pick_i`` ∈ [0, 1)

@@ -118,7 +118,7 @@ class LearnablePositionalEncoding(nn.Module):
     def __init__(self, d_model: int, max_len: int, dropout: float):
         super().__init__()
         self.pe = nn.Parameter(torch.empty(max_len, d_model).uniform_(-0.02, 0.02))
-        self.dropout = nn.Dropout(dropout)
+        self.dropout = Dropout(dropout)
 
     def forward(self, x: Tensor) -> Tensor:
         return self.dropout(x + self.pe[: x.size(1)])  # (B, L, D)
@@ -135,10 +135,70 @@ class FixedPositionalEncoding(nn.Module):
         pe[:, 0::2] = torch.sin(position * div)
         pe[:, 1::2] = torch.cos(position * div)[:, : d_model // 2]
         self.register_buffer("pe", pe, persistent=False)
-        self.dropout = nn.Dropout(dropout)
+        self.dropout = Dropout(dropout)
 
     def forward(self, x: Tensor) -> Tensor:
         return self.dropout(x + self.pe[: x.size(1)])
+
+
+class Dropout(nn.Module):
+    """Inverted dropout that draws a quarter of the random numbers ``nn.Dropout`` draws (CPU).
+
+    On CPU, ``nn.Dropout``'s random draws cost about as much as the model's matrix products. Here
+    each 64-bit draw of torch's generator gives four 16-bit uniforms u; a value is kept when
+    u ≥ p (p rounded to a multiple of 2⁻¹⁶) and scaled by 1 / (1 − p). Seeded by
+    ``torch.manual_seed`` like ``nn.Dropout``; other devices use ``F.dropout``.
+    """
+
+    def __init__(self, p: float):
+        super().__init__()
+        if not 0.0 <= p < 1.0:
+            raise ValueError(f"dropout={p} must lie in [0, 1)")
+        self.p = p
+        self.threshold = round(p * 65536)  # drop when the 16-bit uniform is below this
+
+    def forward(self, x: Tensor) -> Tensor:
+        if not self.training or self.threshold == 0:
+            return x
+        if x.device.type != "cpu":
+            return F.dropout(x, self.p, training=True)
+        draws = torch.empty((x.numel() + 3) // 4, dtype=torch.int64).random_(-(2**63), 2**63 - 1)
+        uniform = draws.view(torch.int16)[: x.numel()].view(x.shape)  # uniform on [−2¹⁵, 2¹⁵)
+        keep = 1.0 - self.threshold / 65536
+        scale = (uniform >= self.threshold - 32768).to(x.dtype).mul_(1.0 / keep)
+        return x * scale
+
+
+class SelfAttention(nn.Module):
+    """Multi-head self-attention with a key-padding mask (same parameters as nn.MultiheadAttention)."""
+
+    def __init__(self, config: EncoderConfig):
+        super().__init__()
+        self.n_heads = config.n_heads
+        self.dropout_p = config.dropout
+        self.in_proj = nn.Linear(config.d_model, 3 * config.d_model)  # q, k, v
+        self.out_proj = nn.Linear(config.d_model, config.d_model)
+        self.attn_dropout = Dropout(config.dropout)
+
+    def forward(self, x: Tensor, padding: Tensor, attn_mask: Tensor | None = None,
+                is_causal: bool = False) -> Tensor:
+        B, L, D = x.shape  # noqa: N806
+        q, k, v = self.in_proj(x).split(D, dim=2)
+        q, k, v = (t.view(B, L, self.n_heads, D // self.n_heads).transpose(1, 2) for t in (q, k, v))
+        # (B, H, L, hd); padded keys take no part, neither do masked or future pairs
+        allowed = ~padding[:, None, None, :]  # (B, 1, 1, L)
+        if is_causal:
+            allowed = allowed & torch.ones(L, L, dtype=torch.bool, device=x.device).tril()
+        if attn_mask is not None:
+            allowed = allowed & (attn_mask if attn_mask.dtype == torch.bool else attn_mask == 0)
+        if self.training and self.dropout_p > 0:
+            att = (q @ k.transpose(-2, -1)) * (1.0 / math.sqrt(k.size(-1)))  # (B, H, L, L)
+            att = att.masked_fill(~allowed, float("-inf")).softmax(dim=-1)
+            y = self.attn_dropout(att) @ v
+        else:
+            y = F.scaled_dot_product_attention(q, k, v, attn_mask=allowed)
+        y = y.transpose(1, 2).reshape(B, L, D)  # heads side by side again
+        return self.out_proj(y)
 
 
 class EncoderLayer(nn.Module):
@@ -151,14 +211,14 @@ class EncoderLayer(nn.Module):
     def __init__(self, config: EncoderConfig):
         super().__init__()
         d, p = config.d_model, config.dropout
-        self.self_attn = nn.MultiheadAttention(d, config.n_heads, dropout=p, batch_first=True)
-        self.dropout1 = nn.Dropout(p)
+        self.self_attn = SelfAttention(config)
+        self.dropout1 = Dropout(p)
         self.norm1 = MaskedBatchNorm1d(d)
         self.linear1 = nn.Linear(d, config.d_ff)
         self.activation = nn.ReLU() if config.activation == "relu" else nn.GELU()
-        self.dropout = nn.Dropout(p)
+        self.dropout = Dropout(p)
         self.linear2 = nn.Linear(config.d_ff, d)
-        self.dropout2 = nn.Dropout(p)
+        self.dropout2 = Dropout(p)
         self.norm2 = MaskedBatchNorm1d(d)
 
     def forward(self, src: Tensor, src_mask: Tensor | None = None,
@@ -169,8 +229,7 @@ class EncoderLayer(nn.Module):
         else:
             padding = as_padding(src_key_padding_mask)
         valid = ~padding
-        attended = self.self_attn(src, src, src, attn_mask=src_mask, key_padding_mask=padding,
-                                  need_weights=False, is_causal=is_causal)[0]
+        attended = self.self_attn(src, padding, attn_mask=src_mask, is_causal=is_causal)
         x = self.norm1(src + self.dropout1(attended), valid)
         ff = self.linear2(self.dropout(self.activation(self.linear1(x))))  # (B, L, D)
         return self.norm2(x + self.dropout2(ff), valid)
@@ -187,7 +246,7 @@ class TrajectoryEncoder(nn.Module):
                     else FixedPositionalEncoding)
         self.pos_enc = encoding(config.d_model, config.max_len, config.dropout)
         self.layers = nn.ModuleList(EncoderLayer(config) for _ in range(config.n_layers))
-        self.dropout = nn.Dropout(config.dropout)
+        self.dropout = Dropout(config.dropout)
         self.output_layer = nn.Linear(config.d_model, config.n_features)
 
     def encode(self, values: Tensor, padding: Tensor, mask: Tensor | None = None) -> Tensor:

@@ -21,8 +21,9 @@ h_{Z_P}(z) stays an exact O(T) sum. Memory is linear in T: no T × T or T × 2 �
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -120,7 +121,7 @@ class ReachabilityOptions:
         fix("noise_quantile", float(q))
         for name, choices in _CHOICES.items():
             value = getattr(self, name)
-            if value not in choices:
+            if not isinstance(value, str) or value not in choices:
                 raise ValueError(f"{name} must be one of {choices}, got {value!r}")
         dt = self.dt
         if isinstance(dt, bool) or not isinstance(dt, int | float | np.floating):
@@ -201,24 +202,6 @@ class DataDrivenModel:
         self._u_axes = np.abs(zp[2:]).sum(axis=1)
 
     @property
-    def _support_u(self) -> SortedSupport2D:
-        """⟨0, P[:, 2:]ᵀ⟩, sorted on first use (box input sets never need it)."""
-        if self._support_u_cache is None:
-            self._support_u_cache = SortedSupport2D(self.Pt[2:])
-        return self._support_u_cache
-
-    def centre_term(self, z: FloatArray) -> float:
-        """h_{Z_P}(z) = Σ_i |p_iᵀz| for z ∈ R⁴ (exact, O(T)); with Ẑ_P its support instead."""
-        zp = self.Pt if self.zp_reduced is None else self.zp_reduced
-        return float(np.abs(z @ zp).sum())
-
-    def position_term(self, g: FloatArray) -> float:
-        """Σ_j h_{Z_P}([g_j; 0]) for position generators g (2, q): O(q log T) exact, or with Ẑ_P."""
-        if self.zp_reduced is not None:
-            return float(np.abs(g.T @ self.zp_reduced[:2]).sum())
-        return self._support_x.total(g)
-
-    @property
     def T(self) -> int:
         """Number of data columns (transitions)."""
         return int(self.Pt.shape[1])
@@ -261,6 +244,39 @@ class DataDrivenModel:
             residuals = x_plus - c @ d
         share = float(np.mean(Zonotope(np.zeros(2), w.generators).contains(residuals.T)))
         return cls(c, pt, w, share, zp_reduction)
+
+    @property
+    def _support_u(self) -> SortedSupport2D:
+        """⟨0, P[:, 2:]ᵀ⟩, sorted on first use (box input sets never need it)."""
+        if self._support_u_cache is None:
+            self._support_u_cache = SortedSupport2D(self.Pt[2:])
+        return self._support_u_cache
+
+    def centre_term(self, z: FloatArray) -> float:
+        """h_{Z_P}(z) = Σ_i |p_iᵀz| for z ∈ R⁴ (exact, O(T)); with Ẑ_P its support instead."""
+        zp = self.Pt if self.zp_reduced is None else self.zp_reduced
+        return float(np.abs(z @ zp).sum())
+
+    def centre_terms(self, z: FloatArray, block: int = 2048) -> FloatArray:
+        """h_{Z_P}(z_k) for many centres z (m, 4) at once: (m,). The data columns are taken in
+        blocks through one reused m × ``block`` buffer (measured faster here than allocating a
+        large temporary per block), so the extra memory is m × ``block``, not m × T."""
+        zp = self.Pt if self.zp_reduced is None else self.zp_reduced
+        out = np.zeros(len(z))
+        buffer = np.empty((len(z), min(block, zp.shape[1])))
+        for start in range(0, zp.shape[1], block):
+            part = zp[:, start : start + block]
+            tmp = buffer[:, : part.shape[1]]
+            np.matmul(z, part, out=tmp)
+            np.abs(tmp, out=tmp)
+            out += tmp.sum(axis=1)
+        return out
+
+    def position_term(self, g: FloatArray) -> float:
+        """Σ_j h_{Z_P}([g_j; 0]) for position generators g (2, q): O(q log T) exact, or with Ẑ_P."""
+        if self.zp_reduced is not None:
+            return float(np.abs(g.T @ self.zp_reduced[:2]).sum())
+        return self._support_x.total(g)
 
     def data_factor(self, zonotope: Zonotope) -> float:
         """s = h_{Z_P}(z) + Σ_j h_{Z_P}(h_j) for Z = ⟨z, H⟩ ⊂ R⁴ (exact), or ŝ ≥ s with Ẑ_P.
@@ -325,34 +341,44 @@ class DataDrivenModel:
 def transitions(
     history: FloatArray, p0: FloatArray, input_definition: str, frame: str, dt: float
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """D = [X₋; U₋] (4, T), X₊ (2, T) (T = K·(L−1)) and the inputs per chunk step (K, L−1, 2).
+    """D = [X₋; U₋] (4, T), X₊ (2, T) (T = K·(L−1)) and the inputs per chunk step (2, K, L−1).
 
     Column i = chunk·(L−1) + step. ``frame="relative"`` translates each chunk so that its row 0 is
     at p₀ (METHOD.md §8). The finite-difference input of step k is (x_{k+1} − x_k)/dt, so both input
-    definitions use the transitions k = 0..L−2. D and X₊ are transposed views of row-major arrays.
+    definitions use the transitions k = 0..L−2.
     """
     k, length = history.shape[:2]
-    rows = history[:, :-1, :].copy()  # (K, L−1, 4): x, y, and the measured velocity
-    x_plus = history[:, 1:, :2].copy()  # (K, L−1, 2)
-    if frame == "relative":
-        offset = (p0 - history[:, 0, :2])[:, None, :]
-        rows[:, :, :2] += offset
-        x_plus += offset
-    if input_definition == "finite_difference":
-        rows[:, :, 2:] = (x_plus - rows[:, :, :2]) / dt
+    d = np.empty((4, k, length - 1))  # x, y, u_x, u_y of every transition
+    x_plus = np.empty((2, k, length - 1))
+    for a in range(2):  # per coordinate: every operation runs along the time axis
+        pos = history[:, :, a]  # (K, L)
+        if frame == "relative":
+            offset = p0[a] - pos[:, :1]
+            np.add(pos[:, :-1], offset, out=d[a])
+            np.add(pos[:, 1:], offset, out=x_plus[a])
+        else:
+            d[a] = pos[:, :-1]
+            x_plus[a] = pos[:, 1:]
+        if input_definition == "finite_difference":
+            np.subtract(x_plus[a], d[a], out=d[2 + a])
+            d[2 + a] /= dt
+        else:
+            d[2 + a] = history[:, :-1, 2 + a]
     t = k * (length - 1)
-    return rows.reshape(t, 4).T, x_plus.reshape(t, 2).T, rows[:, :, 2:]
+    return d.reshape(4, t), x_plus.reshape(2, t), d[2:]
 
 
 def input_sets(inputs: FloatArray, rule: str) -> tuple[FloatArray, FloatArray]:
-    """Centres and half-widths (each (L−1, 2)) of the box input sets U_k, k = 0..L−2 (METHOD.md
-    §4): centre = mean over chunks of u_i[k]; half-widths max_i |u_i[k] − mean_k|
-    (``"deviation"``) or the signed max_i u_i[k] (``"signed_max"``, the reference code; the sign
-    of a generator does not change the set)."""
-    mean = inputs.mean(axis=0)
+    """Centres and half-widths, each (L−1, 2), of the box input sets U_k, k = 0..L−2, from the
+    inputs (2, K, L−1) (METHOD.md §4): centre = mean over chunks of u_i[k]; half-widths
+    max_i |u_i[k] − mean_k| (``"deviation"``) or the signed max_i u_i[k] (``"signed_max"``, the
+    reference code; the sign of a generator does not change the set)."""
+    mean = inputs.mean(axis=1)  # (2, L−1)
     if rule == "deviation":
-        return mean, np.abs(inputs - mean).max(axis=0)
-    return mean, inputs.max(axis=0)
+        half = np.abs(inputs - mean[:, None, :]).max(axis=1)
+    else:
+        half = inputs.max(axis=1)
+    return mean.T, half.T
 
 
 # ---------------------------------------------------------------------------------- recursion
@@ -378,7 +404,7 @@ class ReachabilityResult:
     s: FloatArray
     C: FloatArray
     input_sets: list[Zonotope]
-    options: ReachabilityOptions = field(default_factory=ReachabilityOptions)
+    options: ReachabilityOptions
 
     def areas(self) -> FloatArray:
         """Exact area of every R_k, m²."""
@@ -392,26 +418,32 @@ def _propagate(
     u_half: FloatArray,
     order: int,
 ) -> tuple[list[Zonotope], FloatArray]:
-    """R₀ = X₀, R_{k+1} = reduce(M_Σ·(R_k × U_k) ⊕ W) for the box inputs U_k = ⟨m_k, diag(h_k)⟩.
+    """R₀ = X₀, R_{k+1} = reduce(M_Σ·(R_k × U_k) ⊕ W) for box inputs U_k = ⟨m_k, diag(h_k)⟩.
 
-    The arithmetic of ``(model.product_cartesian(R, U)[0] + model.W).reduce(order)`` on bare arrays:
-    C_u·diag(h_k) = C_u * h_k, and the input term of s is Σ_a |h_k,a|·h_{Z_P}([0; e_a]).
+    The arithmetic of ``(model.product_cartesian(R, U)[0] + model.W).reduce(order)`` on bare
+    arrays, with what does not depend on R_k computed for all steps at once:
+    C_u·diag(h_k) = C_u * h_k, C_u m_k + c_w, and the input term of s, Σ_a |h_k,a|·h_{Z_P}([0; e_a]).
     Returns [R₀ … R_steps] and s_0 … s_{steps−1}.
     """
-    cx, cu = model.C[:, :2], model.C[:, 2:]
-    wg, cw = model.W.generators, model.W.center
-    c, g = x0.center, x0.generators
-    sets, s = [x0], np.empty(len(u_center))
-    for k in range(len(u_center)):
-        z = np.concatenate([c, u_center[k]])  # centre of R_k × U_k
-        s[k] = (
-            model.centre_term(z)
-            + model.position_term(g)
-            + float(model._u_axes @ np.abs(u_half[k]))
-        )
-        c = model.C @ z + cw
-        g = reduce_girard(np.hstack([cx @ g, cu * u_half[k], s[k] * wg, wg]), order)
-        sets.append(Zonotope._trusted(c, g))
+    cx = model.C[:, :2]
+    wg = model.W.generators
+    steps = len(u_center)
+    u_gens = model.C[None, :, 2:] * u_half[:, None, :]  # (steps, 2, 2): C_u diag(h_k)
+    u_shift = u_center @ model.C[:, 2:].T + model.W.center  # (steps, 2): C_u m_k + c_w
+    # The centres do not depend on the generators: c_{k+1} = C_x c_k + C_u m_k + c_w.
+    centers = np.empty((steps + 1, 2))
+    centers[0] = x0.center
+    for k in range(steps):
+        centers[k + 1] = cx @ centers[k] + u_shift[k]
+    # So the O(T) centre terms h_{Z_P}([c_k; m_k]) of all steps are one matrix product, and the
+    # input terms Σ_a |h_k,a|·h_{Z_P}([0; e_a]) one more.
+    s = model.centre_terms(np.hstack([centers[:-1], u_center])) + np.abs(u_half) @ model._u_axes
+    g = reduce_girard(x0.generators, np.inf)  # (zero generators deleted)
+    sets = [x0]
+    for k in range(steps):
+        s[k] += model.position_term(g)  # Σ_j h_{Z_P}([g_j; 0]), O(q log T)
+        g = reduce_girard(np.concatenate([cx @ g, u_gens[k], s[k] * wg, wg], axis=1), order)
+        sets.append(Zonotope._trusted(centers[k + 1], g))
     return sets, s
 
 
@@ -422,7 +454,9 @@ def _validated(history: ArrayLike, p0: ArrayLike, steps: int) -> tuple[FloatArra
     if h.shape[0] == 0:
         raise ValueError("history is empty (K = 0 chunks): no data for data-driven reachability")
     if h.shape[1] < 2:
-        raise ValueError(f"history chunks need at least 2 rows (one transition), got L = {h.shape[1]}")
+        raise ValueError(
+            f"history chunks need at least 2 rows (one transition), got L = {h.shape[1]}"
+        )
     if not np.all(np.isfinite(h)):
         raise ValueError("history contains NaN or infinite values")
     p = np.asarray(p0, dtype=np.float64)
@@ -459,12 +493,10 @@ def reachable_sets(
     """
     opts = ReachabilityOptions() if options is None else options
     if overrides:
-        opts = ReachabilityOptions(**{**opts.__dict__, **overrides})
+        opts = dataclasses.replace(opts, **overrides)
     h, p = _validated(history, p0, steps)
     d, x_plus, inputs = transitions(h, p, opts.input_definition, opts.frame, opts.dt)
-    model = DataDrivenModel.from_data(
-        d, x_plus, opts.noise, opts.noise_quantile, opts.zp_reduction
-    )
+    model = DataDrivenModel.from_data(d, x_plus, opts.noise, opts.noise_quantile, opts.zp_reduction)
     u_center, u_half = input_sets(inputs, opts.input_set)
     last = len(u_center) - 1  # past the chunk length the last input set is reused
     used = np.minimum(np.arange(steps), last)
@@ -478,6 +510,8 @@ def reachable_sets(
         residual_share=model.residual_share,
         s=s,
         C=model.C,
-        input_sets=[Zonotope._trusted(m, np.diag(w)) for m, w in zip(u_center, u_half, strict=True)],
+        input_sets=[
+            Zonotope._trusted(m, np.diag(w)) for m, w in zip(u_center, u_half, strict=True)
+        ],
         options=opts,
     )

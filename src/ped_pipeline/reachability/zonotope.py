@@ -191,7 +191,9 @@ class Zonotope:
     # ------------------------------------------------------------------ exact 2-D geometry
     def _require_2d(self, what: str) -> None:
         if self.dim != 2:
-            raise ValueError(f"{what} is implemented for 2-D zonotopes only (this one is {self.dim}-D)")
+            raise ValueError(
+                f"{what} is implemented for 2-D zonotopes only (this one is {self.dim}-D)"
+            )
 
     def vertices(self) -> FloatArray:
         """Exact vertices of a 2-D zonotope, counter-clockwise, shape (p, 2).
@@ -251,7 +253,9 @@ class Zonotope:
             normals = np.eye(2)
         bound = np.abs(normals.T @ self.generators).sum(axis=1)  # (p,)
         slack = tol * np.maximum(1.0, bound)
-        distance = np.abs(normals.T @ (x - self.center).T)  # (p, m): |n_iᵀ(x − c)|
+        distance = normals.T @ x.T  # (p, m), then |n_iᵀ(x − c)| in place
+        distance -= (normals.T @ self.center)[:, None]
+        np.abs(distance, out=distance)
         inside = np.all(distance <= (bound + slack)[:, None], axis=0)
         return bool(inside[0]) if single else inside
 
@@ -266,24 +270,31 @@ class Zonotope:
 def reduce_girard(generators: FloatArray, order: float) -> FloatArray:
     """Girard's order reduction of a generator matrix with CORA's rule (see :meth:`Zonotope.reduce`).
 
-    Returns the reduced generator matrix: kept generators in their original order, then the box.
+    Returns the reduced generator matrix: the kept generators in their original order, then the
+    box diag(Σ|g_reduced|).
     """
     if order < 1:
         raise ValueError(f"reduction order must be ≥ 1, got {order}")
     a = np.abs(generators)
-    norm1 = a.sum(axis=0)
+    n = a.shape[0]
+    if n == 2:  # the same, with fewer array operations
+        norm1, score = a[0] + a[1], np.minimum(a[0], a[1])
+    else:
+        norm1 = a.sum(axis=0)
+        score = norm1 - a.max(axis=0)  # ‖g‖₁ − ‖g‖∞
     g = generators
     if not norm1.all():  # CORA deletes zero generators first
         nonzero = norm1 > 0
-        g, a, norm1 = g[:, nonzero], a[:, nonzero], norm1[nonzero]
-    n, q = g.shape
+        g, a, score = g[:, nonzero], a[:, nonzero], score[nonzero]
+    q = g.shape[1]
     if q <= n * order:
         return g
-    n_boxed = q - int(np.floor(n * (order - 1)))
-    score = norm1 - a.max(axis=0)  # ‖g‖₁ − ‖g‖∞
-    part = np.argpartition(score, n_boxed - 1) if n_boxed < q else np.arange(q)
-    kept = np.sort(part[n_boxed:])
-    return np.hstack([g[:, kept], np.diag(a[:, part[:n_boxed]].sum(axis=1))])
+    n_boxed = q - int(np.floor(n * (order - 1)))  # CORA keeps ⌊n(order − 1)⌋
+    if n_boxed >= q:
+        return np.diag(a.sum(axis=1))
+    part = np.argpartition(score, n_boxed - 1)
+    box = np.eye(n) * a[:, part[:n_boxed]].sum(axis=1)
+    return np.concatenate([g[:, np.sort(part[n_boxed:])], box], axis=1)
 
 
 def _fold_2d(generators: FloatArray) -> FloatArray:
@@ -315,60 +326,67 @@ def _sorted_directions_2d(generators: FloatArray) -> FloatArray:
 class SortedSupport2D:
     """Support function of a centred 2-D zonotope ⟨0, G⟩ with very many generators (METHOD.md §4).
 
-    h(d) = Σ_i |g_iᵀ d|. After folding every g_i to an angle in [0, π), sorting once and taking
-    prefix sums, the generators with g_iᵀd > 0 are a prefix or a suffix of the sorted list, found
-    by binary search; then h(d) = (2·S₊ − S)ᵀd with S₊ their sum and S the sum of all. Exact (up to
-    round-off), O(q log q) once and O(log q) per direction, memory O(q).
+    h(d) = Σ_i |g_iᵀd|. Fold every g_i to an angle in [0, π] (g_y ≥ 0), sort by angle once and
+    take prefix sums S_j = Σ_{i<j} g_(i). Fold d the same way (h(−d) = h(d)), at angle φ. The
+    generators with g_iᵀd > 0 are then contiguous in angle order: the suffix of angles
+    > φ − π/2 when φ ≥ π/2, else the prefix of angles < φ + π/2, found by one binary search for
+    the boundary direction (d turned by ∓90°). With S₊ their sum and S the sum of all,
+    h(d) = (2·S₊ − S)ᵀd. Generators on the boundary have g_iᵀd = 0 and count on either side.
+    Exact up to round-off; O(q log q) once, O(log q) per direction, memory O(q).
+
+    Angles are compared through the pseudo-angle −x/(|x| + |y|), which increases with the angle on
+    [0, π] and needs no trigonometry.
 
     Args:
         generators: G, shape (2, q), generators as columns.
     """
 
-    __slots__ = ("_keys", "_prefix", "_total")
+    __slots__ = ("_keys", "_p2x", "_p2y")
 
     def __init__(self, generators: ArrayLike) -> None:
         g = np.asarray(generators, dtype=np.float64)
         if g.ndim != 2 or g.shape[0] != 2:
             raise ValueError(f"generators must have shape (2, q), got {g.shape}")
-        # Fold to y ≥ 0, i.e. angles in [0, π] (angle π, y = 0 with x < 0, sorts last and is
-        # classified correctly by both the prefix and the suffix rule).
-        folded = g * np.copysign(1.0, g[1])
-        keys = -folded[0] / (np.abs(g[0]) + np.abs(g[1]) + _TINY)  # pseudo-angle, ↑ with angle
+        fx = g[0] * np.copysign(1.0, g[1])  # folded: (fx, |g_y|)
+        fy = np.abs(g[1])
+        keys = -fx / (np.abs(fx) + fy + _TINY)
         order = np.argsort(keys)
-        self._keys = keys[order]
-        self._prefix = np.zeros((g.shape[1] + 1, 2))
-        np.cumsum(folded[:, order].T, axis=0, out=self._prefix[1:])
-        self._total = self._prefix[-1]
+        self._keys = keys.take(order)
+        # 2·S_j − S per axis, j = 0..q (S_0 = 0, S_q = S).
+        self._p2x = _twice_prefix_minus_total(fx.take(order))
+        self._p2y = _twice_prefix_minus_total(fy.take(order))
+
+    def _terms(self, gx: FloatArray, gy: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """For directions d = (gx, gy), coefficients (a, b) with h(d) = a·|gx| + b·gy·sign(gx).
+
+        Folding d to d_y ≥ 0 and choosing the prefix (d_x > 0) or suffix (d_x < 0) case, then
+        multiplying through by the signs, gives the boundary's pseudo-angle
+        g_y / (g_x + sign(g_x)(|g_y| + tiny)) and h(d) = ±(2·S[idx] − S)ᵀd_folded as above.
+        """
+        key = gy / (gx + np.copysign(np.abs(gy) + _TINY, gx))
+        idx = self._keys.searchsorted(key)
+        return self._p2x.take(idx), self._p2y.take(idx)
 
     def total(self, directions: FloatArray) -> float:
-        """Σ_j h(d_j) over the columns of ``directions`` (2, m): the same search as
-        :meth:`__call__`, summed (this is the per-step term of the reachability recursion)."""
-        d = np.where(directions[1] < 0, -directions, directions)  # h(−d) = h(d): d_y ≥ 0
-        sign = np.copysign(1.0, d[0])  # −1: suffix case (φ ≥ π/2), +1: prefix case
-        key = sign * d[1] / (np.abs(d[0]) + d[1] + _TINY)
-        prefix = self._prefix[self._keys.searchsorted(key)]  # (m, 2)
-        d = d * sign
-        return float(2.0 * np.einsum("ij,ji->", prefix, d) - self._total @ d.sum(axis=1))
+        """Σ_j h(d_j) over the columns of ``directions`` (2, m) (the per-step term of the
+        reachability recursion, in few array operations)."""
+        gx, gy = directions
+        a, b = self._terms(gx, gy)
+        return float(a @ np.abs(gx) + b @ (gy * np.copysign(1.0, gx)))
 
     def __call__(self, directions: ArrayLike) -> FloatArray | float:
         """h(d) for one direction (2,) (returns a float) or m directions (m, 2) (returns (m,))."""
-        d = np.asarray(directions, dtype=np.float64)
-        single = d.ndim == 1
-        d = np.atleast_2d(d)
-        # h(−d) = h(d): fold d to an angle φ ∈ [0, π) as well.
-        flip = (d[:, 1] < 0) | ((d[:, 1] == 0) & (d[:, 0] < 0))
-        d = np.where(flip[:, None], -d, d)
-        dx, dy = d[:, 0], d[:, 1]
-        # φ ≥ π/2 (dx ≤ 0): g_iᵀd > 0 for the suffix of angles > φ − π/2, else for the prefix of
-        # angles < φ + π/2. The boundary b = d rotated by ∓90° has pseudo-angle key ∓dy/(|dx|+dy).
-        # Generators exactly on the boundary have g_iᵀd = 0, so one searchsorted serves both.
-        suffix = dx <= 0
-        norm1 = np.abs(dx) + dy
-        with np.errstate(invalid="ignore", divide="ignore"):
-            key = np.where(suffix, -dy, dy) / norm1
-        idx = np.searchsorted(self._keys, key)
-        # prefix: S₊ = prefix[idx], h = (2S₊ − S)ᵀd; suffix: S₊ = S − prefix[idx], h = (S − 2·prefix)ᵀd.
-        h = np.einsum("ij,ij->i", 2.0 * self._prefix[idx] - self._total, d)
-        h = np.where(suffix, -h, h)
-        h[norm1 == 0] = 0.0
-        return float(h[0]) if single else h
+        d = np.atleast_2d(np.asarray(directions, dtype=np.float64))
+        a, b = self._terms(d[:, 0], d[:, 1])
+        h = a * np.abs(d[:, 0]) + b * (d[:, 1] * np.copysign(1.0, d[:, 0]))
+        return float(h[0]) if np.ndim(directions) == 1 else h
+
+
+def _twice_prefix_minus_total(values: FloatArray) -> FloatArray:
+    """[2·S_0 − S, …, 2·S_q − S] for the prefix sums S_j of ``values`` (q,), S = S_q."""
+    out = np.empty(len(values) + 1)
+    out[0] = 0.0
+    np.cumsum(values, out=out[1:])
+    out *= 2.0
+    out -= out[-1] / 2.0
+    return out

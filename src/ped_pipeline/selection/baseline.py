@@ -15,7 +15,12 @@ from .history import HistoryBank
 def passes_through(lines: np.ndarray, bounds: np.ndarray, zone: Zonotope) -> np.ndarray:
     """Which polylines intersect the 2-D zonotope ``zone`` (bounding-box prefilter, then exact)."""
     lo, hi = zone.interval()
-    near = (bounds[:, 0] <= hi[0]) & (bounds[:, 2] >= lo[0]) & (bounds[:, 1] <= hi[1]) & (bounds[:, 3] >= lo[1])
+    near = (
+        (bounds[:, 0] <= hi[0])
+        & (bounds[:, 2] >= lo[0])
+        & (bounds[:, 1] <= hi[1])
+        & (bounds[:, 3] >= lo[1])
+    )
     hit = np.zeros(len(lines), dtype=bool)
     if near.any():
         polygon = shapely.Polygon(zone.vertices())
@@ -23,8 +28,9 @@ def passes_through(lines: np.ndarray, bounds: np.ndarray, zone: Zonotope) -> np.
     return hit
 
 
-def baseline_candidates(bank: HistoryBank, intersection: str, p0: np.ndarray,
-                        x0_generators) -> np.ndarray:
+def baseline_candidates(
+    bank: HistoryBank, intersection: str, p0: np.ndarray, x0_generators
+) -> np.ndarray:
     """Positions in ``bank`` of the baseline's chunks for a pedestrian at p₀."""
     own = bank.of_intersection(intersection)
     zone = Zonotope(p0, np.asarray(x0_generators, dtype=np.float64))

@@ -78,15 +78,21 @@ class HistoryBank:
         index = meta["chunk_index"].to_numpy()
         full = ~padding.any(axis=1)
         nxt = np.r_[np.arange(1, len(ids)), 0]
-        follows = (track[nxt] == track) & (index[nxt] == index + 1) & (np.arange(len(ids)) < len(ids) - 1)
+        follows = (
+            (track[nxt] == track) & (index[nxt] == index + 1) & (np.arange(len(ids)) < len(ids) - 1)
+        )
         has_cont = full & follows & ~padding[nxt, : length - 1].any(axis=1)
         cont = np.full_like(values, np.nan)
         cont[has_cont, 0] = values[has_cont, length - 1]
         cont[has_cont, 1:] = values[nxt[has_cont], : length - 1]
         keep = np.flatnonzero(full)
         pos = values[keep, :, :2]
-        lines = shapely.linestrings(pos.reshape(-1, 2), indices=np.repeat(np.arange(len(keep)), length))
-        bounds = np.column_stack([pos[..., 0].min(1), pos[..., 1].min(1), pos[..., 0].max(1), pos[..., 1].max(1)])
+        lines = shapely.linestrings(
+            pos.reshape(-1, 2), indices=np.repeat(np.arange(len(keep)), length)
+        )
+        bounds = np.column_stack(
+            [pos[..., 0].min(1), pos[..., 1].min(1), pos[..., 0].max(1), pos[..., 1].max(1)]
+        )
         label = None
         if labels is not None:
             label = labels.reindex(ids[keep]).fillna("unlabeled").to_numpy(dtype=object)
@@ -105,8 +111,16 @@ class HistoryBank:
     @classmethod
     def empty(cls) -> HistoryBank:
         z = np.zeros((0, 50, 6))
-        return cls(np.array([], dtype=object), np.array([], dtype=object), np.array([], dtype=object),
-                   z, z.copy(), np.zeros(0, bool), np.array([], dtype=object), np.zeros((0, 4)))
+        return cls(
+            np.array([], dtype=object),
+            np.array([], dtype=object),
+            np.array([], dtype=object),
+            z,
+            z.copy(),
+            np.zeros(0, bool),
+            np.array([], dtype=object),
+            np.zeros((0, 4)),
+        )
 
     def __len__(self) -> int:
         return len(self.chunk_id)
@@ -114,9 +128,15 @@ class HistoryBank:
     def subset(self, index: np.ndarray) -> HistoryBank:
         """The bank restricted to ``index`` (integer positions or a boolean mask)."""
         return HistoryBank(
-            self.chunk_id[index], self.track_id[index], self.intersection[index], self.matched[index],
-            self.continuation[index], self.has_continuation[index], self.lines[index],
-            self.bounds[index], None if self.label is None else self.label[index],
+            self.chunk_id[index],
+            self.track_id[index],
+            self.intersection[index],
+            self.matched[index],
+            self.continuation[index],
+            self.has_continuation[index],
+            self.lines[index],
+            self.bounds[index],
+            None if self.label is None else self.label[index],
         )
 
     def of_intersection(self, intersection: str) -> np.ndarray:
@@ -137,8 +157,12 @@ class HistoryBank:
         return self.continuation[ok, :, :4], int(len(index) - len(ok))
 
 
-def heading(values: np.ndarray, rows: int = HEADING_ROWS, at: str = "end",
-            min_speed: float = MIN_HEADING_SPEED) -> np.ndarray:
+def heading(
+    values: np.ndarray,
+    rows: int = HEADING_ROWS,
+    at: str = "end",
+    min_speed: float = MIN_HEADING_SPEED,
+) -> np.ndarray:
     """Heading (rad) = direction of the mean measured velocity over the last (or first) ``rows``
     rows; NaN where that mean speed is below ``min_speed`` (METHOD.md §8).
 

@@ -17,8 +17,20 @@ import pandas as pd
 CHUNK_LENGTH = 50
 HORIZON = 48
 INSTANCE_COLUMNS = (
-    "instance_id", "chunk_id", "intersection", "recording", "track_id", "chunk_index", "frame",
-    "t", "p0_x", "p0_y", "v0_x", "v0_y", "truth_x", "truth_y",
+    "instance_id",
+    "chunk_id",
+    "intersection",
+    "recording",
+    "track_id",
+    "chunk_index",
+    "frame",
+    "t",
+    "p0_x",
+    "p0_y",
+    "v0_x",
+    "v0_y",
+    "truth_x",
+    "truth_y",
 )
 
 
@@ -60,20 +72,22 @@ def build_instances(
     chunk_index = row[at] // chunk_length
     track_id = data["track_id"].to_numpy()[at]
     chunk_id = pd.Series(track_id).astype(str) + "#" + pd.Series(chunk_index).astype(str)
-    out = pd.DataFrame({
-        "instance_id": chunk_id.to_numpy(),
-        "chunk_id": chunk_id.to_numpy(),
-        "intersection": data["intersection"].to_numpy()[at] if "intersection" in data else "",
-        "recording": data["recording"].to_numpy()[at] if "recording" in data else "",
-        "track_id": track_id,
-        "chunk_index": chunk_index.astype(np.int64),
-        "frame": data["frame"].to_numpy()[at].astype(np.int64),
-        "t": data["t"].to_numpy(dtype=np.float64)[at] if "t" in data else np.nan,
-        "p0_x": xy[at, 0],
-        "p0_y": xy[at, 1],
-        "v0_x": data["vx"].to_numpy(dtype=np.float64)[at],
-        "v0_y": data["vy"].to_numpy(dtype=np.float64)[at],
-    })
+    out = pd.DataFrame(
+        {
+            "instance_id": chunk_id.to_numpy(),
+            "chunk_id": chunk_id.to_numpy(),
+            "intersection": data["intersection"].to_numpy()[at] if "intersection" in data else "",
+            "recording": data["recording"].to_numpy()[at] if "recording" in data else "",
+            "track_id": track_id,
+            "chunk_index": chunk_index.astype(np.int64),
+            "frame": data["frame"].to_numpy()[at].astype(np.int64),
+            "t": data["t"].to_numpy(dtype=np.float64)[at] if "t" in data else np.nan,
+            "p0_x": xy[at, 0],
+            "p0_y": xy[at, 1],
+            "v0_x": data["vx"].to_numpy(dtype=np.float64)[at],
+            "v0_y": data["vy"].to_numpy(dtype=np.float64)[at],
+        }
+    )
     out["truth_x"] = list(xy[ahead, 0])
     out["truth_y"] = list(xy[ahead, 1])
     return out

@@ -22,18 +22,27 @@ vectorised predicates label all chunks of an intersection at once.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
+import pandas as pd
 import shapely
 
 from ped_pipeline.reachability import Zonotope
+from ped_pipeline.trajectories import chunk_tensor
 
 from .baseline import passes_through
 from .history import HistoryBank, heading, wrap_angle
 from .regions import Regions
 
 LABELS = (
-    "cross_left", "cross_right", "cross_straight", "cross_illegal", "cross_now", "not_cross", "unknown",
+    "cross_left",
+    "cross_right",
+    "cross_straight",
+    "cross_illegal",
+    "cross_now",
+    "not_cross",
+    "unknown",
 )
 UNAVAILABLE = "unavailable"  # no regions at the chunk's intersection
 HEADING_ROWS = 5
@@ -70,10 +79,16 @@ def label_polylines(positions: np.ndarray, n_rows: np.ndarray, regions: Regions)
     start_cw = shapely.contains_xy(regions.crosswalk, start[:, 0], start[:, 1])
     end_sw = shapely.contains_xy(regions.sidewalk, end[:, 0], end[:, 1])
     touches_out = (
-        shapely.intersects(lines, regions.outside) if not regions.outside.is_empty else np.zeros(n, bool)
+        shapely.intersects(lines, regions.outside)
+        if not regions.outside.is_empty
+        else np.zeros(n, bool)
     )
     within_cw = shapely.within(lines, regions.crosswalk)
-    within_sw = shapely.within(lines, regions.sidewalk) if not regions.sidewalk.is_empty else np.zeros(n, bool)
+    within_sw = (
+        shapely.within(lines, regions.sidewalk)
+        if not regions.sidewalk.is_empty
+        else np.zeros(n, bool)
+    )
 
     # Rule 1: which arm is crossed (the one the polyline overlaps most), then the turn.
     arm_names = list(regions.arms)
@@ -81,11 +96,15 @@ def label_polylines(positions: np.ndarray, n_rows: np.ndarray, regions: Regions)
     crossed = np.zeros((n, len(arm_names)), dtype=bool)
     for j, arm in enumerate(arm_names):
         crossed[:, j] = shapely.crosses(lines, regions.arms[arm])
-        overlap[:, j] = np.where(crossed[:, j], shapely.length(shapely.intersection(lines, regions.arms[arm])), -1.0)
+        overlap[:, j] = np.where(
+            crossed[:, j], shapely.length(shapely.intersection(lines, regions.arms[arm])), -1.0
+        )
     crossing = start_sw & ~touches_out & crossed.any(axis=1)
     crossing_label = np.full(n, "unknown", dtype=object)
     if crossing.any():
-        axes = np.array([np.asarray(regions.arms[a].centroid.coords[0]) - regions.center for a in arm_names])
+        axes = np.array(
+            [np.asarray(regions.arms[a].centroid.coords[0]) - regions.center for a in arm_names]
+        )
         axes /= np.linalg.norm(axes, axis=1, keepdims=True)
         a = axes[np.argmax(overlap, axis=1)]  # (N, 2)
         h = start_dir / np.maximum(np.linalg.norm(start_dir, axis=1, keepdims=True), 1e-12)
@@ -95,7 +114,9 @@ def label_polylines(positions: np.ndarray, n_rows: np.ndarray, regions: Regions)
         normal = np.column_stack([-a[:, 1], a[:, 0]])
         target = -side[:, None] * normal  # towards the far side of the axis
         turn = h[:, 0] * target[:, 1] - h[:, 1] * target[:, 0]
-        crossing_label = np.where(straight, "cross_straight", np.where(turn > 0, "cross_left", "cross_right"))
+        crossing_label = np.where(
+            straight, "cross_straight", np.where(turn > 0, "cross_left", "cross_right")
+        )
 
     conditions = [
         crossing,
@@ -118,9 +139,16 @@ def label_chunk_values(values: np.ndarray, padding: np.ndarray, regions: Regions
     return out
 
 
-def labeling_candidates(bank: HistoryBank, intersection: str, p0: np.ndarray, label: str,
-                        ped_heading: float, zone_generators=LABELING_ZONE,
-                        tolerance: float = HEADING_TOLERANCE) -> np.ndarray:
+def labeling_candidates(
+    bank: HistoryBank,
+    intersection: str,
+    p0: np.ndarray,
+    label: str,
+    ped_heading: float,
+    *,
+    zone_generators=LABELING_ZONE,
+    tolerance: float = HEADING_TOLERANCE,
+) -> np.ndarray:
     """Positions in ``bank`` of the labeling method's chunks (METHOD.md §5).
 
     Same intersection and oracle label as the pedestrian's observed chunk; the polyline passes
@@ -141,3 +169,30 @@ def labeling_candidates(bank: HistoryBank, intersection: str, p0: np.ndarray, la
     start = heading(bank.matched[own], at="start")
     keep = ~np.isfinite(start) | (np.abs(wrap_angle(start - ped_heading)) <= tolerance)
     return own[keep]
+
+
+def label_chunks(chunks: pd.DataFrame, regions: Mapping[str, Mapping]) -> pd.DataFrame:
+    """Oracle label of every chunk of the ``chunks`` table: chunk_id, intersection, label.
+
+    ``regions``: intersection → FeatureCollection. Chunks of an intersection without regions get
+    ``"unavailable"``; chunks with fewer than 2 real rows ``"unknown"``.
+    """
+    if chunks.empty:
+        return pd.DataFrame(
+            {
+                "chunk_id": pd.Series(dtype=str),
+                "intersection": pd.Series(dtype=str),
+                "label": pd.Series(dtype=str),
+            }
+        )
+    parts = []
+    for intersection, group in chunks.groupby("intersection", sort=True):
+        ids, values, padding = chunk_tensor(group)
+        if intersection in regions:
+            labels = label_chunk_values(
+                values, padding, Regions.from_geojson(regions[intersection])
+            )
+        else:
+            labels = np.full(len(ids), UNAVAILABLE, dtype=object)
+        parts.append(pd.DataFrame({"chunk_id": ids, "intersection": intersection, "label": labels}))
+    return pd.concat(parts, ignore_index=True)

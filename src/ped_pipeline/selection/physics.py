@@ -20,24 +20,42 @@ DT = 0.1001
 PAPER_X0 = ((0.5, 0.0, 0.25), (0.0, 0.5, 0.15))
 
 
-def physics_set(k: int, a_max: float, dt: float = DT, x0_generators=PAPER_X0,
-                p0: np.ndarray | None = None, v0: np.ndarray | None = None) -> Zonotope:
+def physics_set(
+    k: int,
+    a_max: float,
+    *,
+    dt: float = DT,
+    x0_generators=PAPER_X0,
+    p0: np.ndarray | None = None,
+    v0: np.ndarray | None = None,
+) -> Zonotope:
     """R_k of the physics bound as a zonotope (centred at 0 when p₀, v₀ are not given)."""
     t = k * dt
     h = 0.5 * a_max * t * t
     g = np.hstack([np.asarray(x0_generators, dtype=np.float64), h * np.eye(2)])
-    c = np.zeros(2) if p0 is None else np.asarray(p0, float) + (0 if v0 is None else np.asarray(v0, float) * t)
+    c = (
+        np.zeros(2)
+        if p0 is None
+        else np.asarray(p0, float) + (0 if v0 is None else np.asarray(v0, float) * t)
+    )
     return Zonotope(c, g)
 
 
-def physics_bound(p0: np.ndarray, v0: np.ndarray, truth: np.ndarray, a_max: float,
-                  dt: float = DT, x0_generators=PAPER_X0) -> tuple[np.ndarray, np.ndarray]:
+def physics_bound(
+    p0: np.ndarray,
+    v0: np.ndarray,
+    truth: np.ndarray,
+    a_max: float,
+    *,
+    dt: float = DT,
+    x0_generators=PAPER_X0,
+) -> tuple[np.ndarray, np.ndarray]:
     """Inclusion (N, S) and area (S,) of R_1 … R_S for N instances (truth (N, S, 2))."""
     n, steps = truth.shape[:2]
     inside = np.zeros((n, steps), dtype=bool)
     area = np.zeros(steps)
     for k in range(1, steps + 1):
-        z = physics_set(k, a_max, dt, x0_generators)
+        z = physics_set(k, a_max, dt=dt, x0_generators=x0_generators)
         offset = truth[:, k - 1] - p0 - v0 * (k * dt)
         inside[:, k - 1] = z.contains(offset) if n else inside[:, k - 1]
         area[k - 1] = z.area()
@@ -61,8 +79,16 @@ def required_a_max(offset: np.ndarray, t: float, x0_generators=PAPER_X0) -> np.n
     return 2.0 * h / (t * t)
 
 
-def calibrate_a_max(p0: np.ndarray, v0: np.ndarray, truth_final: np.ndarray, target: float = 0.95,
-                    steps: int = 48, dt: float = DT, x0_generators=PAPER_X0) -> float:
+def calibrate_a_max(
+    p0: np.ndarray,
+    v0: np.ndarray,
+    truth_final: np.ndarray,
+    target: float = 0.95,
+    *,
+    steps: int = 48,
+    dt: float = DT,
+    x0_generators=PAPER_X0,
+) -> float:
     """Smallest a_max whose inclusion at step ``steps`` reaches ``target`` on these instances."""
     if not 0 < target <= 1:
         raise ValueError(f"physics target must be in (0, 1], got {target!r}")

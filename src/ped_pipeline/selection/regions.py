@@ -38,6 +38,7 @@ logger = logging.getLogger(__name__)
 REGION_TYPES = ("crosswalk", "sidewalk", "road", "intersection", "gap")
 ARMS = ("N", "E", "S", "W")
 SIDEWALK_WIDTH = 8.0  # m, band around the carriageway taken as sidewalk (reference code's value)
+CROSSWALK_MARGIN = 1.5  # m, crosswalks of a map widened into the road: people walk beside the marks
 
 
 class RegionsError(ValueError):
@@ -52,7 +53,9 @@ def validate_regions(collection: Any, source: str = "regions") -> dict:
         RegionsError: naming ``source``, the feature index and what is wrong.
     """
     if not isinstance(collection, Mapping) or collection.get("type") != "FeatureCollection":
-        raise RegionsError(f"{source}: expected a GeoJSON FeatureCollection (type 'FeatureCollection')")
+        raise RegionsError(
+            f"{source}: expected a GeoJSON FeatureCollection (type 'FeatureCollection')"
+        )
     props = collection.get("properties") or {}
     center = props.get("center")
     if (
@@ -78,7 +81,9 @@ def validate_regions(collection: Any, source: str = "regions") -> dict:
         fprops = feature.get("properties") or {}
         region = fprops.get("region")
         if region not in REGION_TYPES:
-            raise RegionsError(f"{where}: properties.region must be one of {REGION_TYPES}, got {region!r}")
+            raise RegionsError(
+                f"{where}: properties.region must be one of {REGION_TYPES}, got {region!r}"
+            )
         if region == "crosswalk" and fprops.get("arm") not in ARMS:
             raise RegionsError(
                 f"{where}: a crosswalk needs properties.arm in {ARMS}, got {fprops.get('arm')!r}"
@@ -151,7 +156,10 @@ class Regions:
 
 
 def feature_collection(
-    geometries: Mapping[str, Any], crosswalk_arms: Mapping[str, Any], center: np.ndarray, source: str
+    geometries: Mapping[str, Any],
+    crosswalk_arms: Mapping[str, Any],
+    center: np.ndarray,
+    source: str,
 ) -> dict:
     """Regions as a FeatureCollection: one feature per non-empty region type, one per crosswalk arm."""
     features = []
@@ -198,17 +206,27 @@ def _utm(lat: np.ndarray, lon: np.ndarray, lon0: float) -> tuple[np.ndarray, np.
         + (15 * e2**2 / 256 + 45 * e2**3 / 1024) * np.sin(4 * phi)
         - (35 * e2**3 / 3072) * np.sin(6 * phi)
     )
-    x = _UTM_K0 * n * (a + (1 - t + c) * a**3 / 6 + (5 - 18 * t + t**2 + 72 * c - 58 * ep2) * a**5 / 120)
+    x = (
+        _UTM_K0
+        * n
+        * (a + (1 - t + c) * a**3 / 6 + (5 - 18 * t + t**2 + 72 * c - 58 * ep2) * a**5 / 120)
+    )
     y = _UTM_K0 * (
         m
         + n
         * np.tan(phi)
-        * (a**2 / 2 + (5 - t + 9 * c + 4 * c**2) * a**4 / 24 + (61 - 58 * t + t**2 + 600 * c - 330 * ep2) * a**6 / 720)
+        * (
+            a**2 / 2
+            + (5 - t + 9 * c + 4 * c**2) * a**4 / 24
+            + (61 - 58 * t + t**2 + 600 * c - 330 * ep2) * a**6 / 720
+        )
     )
     return x, y
 
 
-def project_latlon(lat: np.ndarray, lon: np.ndarray, origin: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+def project_latlon(
+    lat: np.ndarray, lon: np.ndarray, origin: tuple[float, float] = (0.0, 0.0)
+) -> np.ndarray:
     """Lat/lon (degrees) → local metres (x east, y north) about ``origin`` (UTM of its zone)."""
     lat0, lon0 = origin
     zone = math.floor((lon0 + 180.0) / 6) + 1
@@ -277,7 +295,12 @@ class OsmMap:
 _CROSSWALK_NAME = re.compile(r":([NESW])_crosswalk$")
 
 
-def regions_from_osm(path: str | Path, sidewalk_width: float = SIDEWALK_WIDTH) -> dict | None:
+def regions_from_osm(
+    path: str | Path,
+    sidewalk_width: float = SIDEWALK_WIDTH,
+    crosswalk_margin: float = CROSSWALK_MARGIN,
+    crosswalks: Mapping[str, Any] | None = None,
+) -> dict | None:
     """Regions of a lanelet2 map, or None when the map has no crosswalk information.
 
     Lanelets become road; ``…:inter`` lanelets the intersection, ``…:gap`` lanelets gaps,
@@ -285,7 +308,12 @@ def regions_from_osm(path: str | Path, sidewalk_width: float = SIDEWALK_WIDTH) -
     of nearly parallel ``zebra`` ways bounds one crosswalk, whose arm is the compass direction of
     its centroid from the centre. Intersection: the connecting lanelets (``…_to_…``) that are not
     crosswalk or gap. Sidewalk: the band of ``sidewalk_width`` around the carriageway, cut to its
-    minimum rotated rectangle (as the reference code). Centre: the intersection's centroid.
+    minimum rotated rectangle (as the reference code). Crosswalks are widened by
+    ``crosswalk_margin`` into the carriageway (never into the sidewalk) and take precedence over
+    road, intersection and gap. Centre: the centroid of intersection ∪ crosswalks.
+
+    ``crosswalks`` ({arm: [[x, y], …]}) replaces the map's crosswalk information by hand-drawn
+    polygons (used to author the regions of a map without crosswalks; not widened).
     """
     osm = OsmMap.read(path)
     lanelets = osm.lanelets()
@@ -303,7 +331,12 @@ def regions_from_osm(path: str | Path, sidewalk_width: float = SIDEWALK_WIDTH) -
         elif name.endswith(":gap"):
             gap.append(poly)
     carriageway = shapely.union_all(road)
-    if named_crosswalks:
+    if crosswalks:
+        arms = {arm: Polygon(coords) for arm, coords in crosswalks.items()}
+        crosswalk_margin = 0.0
+        intersection = shapely.union_all(inter)
+        carriageway = shapely.union_all([carriageway, *arms.values()])
+    elif named_crosswalks:
         arms = {arm: shapely.union_all(p) for arm, p in named_crosswalks.items()}
         intersection = shapely.union_all(inter)
     else:
@@ -319,14 +352,27 @@ def regions_from_osm(path: str | Path, sidewalk_width: float = SIDEWALK_WIDTH) -
             arm = _compass(d)
             arms[arm] = shapely.union_all([arms[arm], z]) if arm in arms else z
         carriageway = shapely.union_all([carriageway, *zebras])
+    if crosswalk_margin > 0:
+        arms = {
+            a: shapely.intersection(
+                shapely.buffer(g, crosswalk_margin, join_style="mitre"), carriageway
+            )
+            | g
+            for a, g in arms.items()
+        }
     crosswalk = shapely.union_all(list(arms.values()))
     intersection = shapely.difference(intersection, crosswalk)
     center = np.array(shapely.union_all([intersection, crosswalk]).centroid.coords[0])
     gap_geom = shapely.difference(shapely.union_all(gap), crosswalk) if gap else Polygon()
-    road_geom = shapely.difference(carriageway, shapely.union_all([crosswalk, intersection, gap_geom]))
+    road_geom = shapely.difference(
+        carriageway, shapely.union_all([crosswalk, intersection, gap_geom])
+    )
     frame = shapely.buffer(carriageway.minimum_rotated_rectangle, -0.2)
     sidewalk = shapely.intersection(
-        shapely.difference(shapely.buffer(carriageway, sidewalk_width), carriageway), frame
+        shapely.difference(
+            shapely.buffer(carriageway, sidewalk_width), shapely.union_all([carriageway, crosswalk])
+        ),
+        frame,
     )
     return feature_collection(
         {"sidewalk": sidewalk, "road": road_geom, "intersection": intersection, "gap": gap_geom},
@@ -339,13 +385,24 @@ def regions_from_osm(path: str | Path, sidewalk_width: float = SIDEWALK_WIDTH) -
 def _compass(d: np.ndarray) -> str:
     """N, E, S or W: the compass direction of vector d (x east, y north)."""
     angle = math.degrees(math.atan2(d[1], d[0]))
-    return "E" if -45 <= angle < 45 else "N" if 45 <= angle < 135 else "S" if -135 <= angle < -45 else "W"
+    return (
+        "E"
+        if -45 <= angle < 45
+        else "N"
+        if 45 <= angle < 135
+        else "S"
+        if -135 <= angle < -45
+        else "W"
+    )
 
 
 def _zebra_crosswalks(osm: OsmMap, max_width: float = 8.0) -> list[Polygon]:
     """Crosswalk polygons from ``zebra`` ways: each way paired with its nearest parallel partner."""
-    lines = [shapely.LineString(osm.way_coords(w)) for w, (_, tags) in osm.ways.items()
-             if tags.get("type") == "zebra" and len(osm.ways[w][0]) >= 2]
+    lines = [
+        shapely.LineString(osm.way_coords(w))
+        for w, (_, tags) in osm.ways.items()
+        if tags.get("type") == "zebra" and len(osm.ways[w][0]) >= 2
+    ]
     used: set[int] = set()
     polygons = []
     for i, a in enumerate(lines):
@@ -387,6 +444,7 @@ def intersection_regions(
     raw_dir: str | Path,
     project_root: str | Path = ".",
     sidewalk_width: float = SIDEWALK_WIDTH,
+    crosswalk_margin: float = CROSSWALK_MARGIN,
 ) -> dict[str, dict]:
     """Regions of every configured intersection: ``{name: FeatureCollection}``.
 
@@ -396,8 +454,8 @@ def intersection_regions(
     labeling method is then unavailable there; logged once).
     """
     out: dict[str, dict] = {}
-    for name, entry in (intersections or {}).items():
-        entry = entry or {}
+    for name, given in (intersections or {}).items():
+        entry = given or {}
         regions_path = entry.get("regions")
         map_path = entry.get("map")
         if regions_path and _resolve(regions_path, Path(project_root)).is_file():
@@ -405,13 +463,56 @@ def intersection_regions(
             logger.info("regions of %s: %s", name, regions_path)
             continue
         if map_path and _resolve(map_path, Path(raw_dir)).is_file():
-            collection = regions_from_osm(_resolve(map_path, Path(raw_dir)), sidewalk_width)
+            collection = regions_from_osm(
+                _resolve(map_path, Path(raw_dir)), sidewalk_width, crosswalk_margin
+            )
             if collection is not None:
                 out[name] = collection
                 logger.info("regions of %s: derived from map %s", name, map_path)
                 continue
         logger.warning(
             "no regions for intersection %s (regions=%s, map=%s): labeling unavailable there",
-            name, regions_path, map_path,
+            name,
+            regions_path,
+            map_path,
         )
     return out
+
+
+REGION_COLORS = {
+    "crosswalk": "tab:green",
+    "sidewalk": "khaki",
+    "road": "tab:gray",
+    "intersection": "tab:red",
+    "gap": "tab:blue",
+}
+
+
+def plot_regions(ax: Any, collection: Mapping, tracks: Any = None, title: str = "") -> Any:
+    """Overlay of regions (coloured by type, crosswalk arms labelled, centre starred) and, when
+    given, tracks (a DataFrame with track_id, x, y) on a matplotlib axes: the check of a regions
+    file or map projection against the data."""
+    for feature in collection["features"]:
+        geom = shape(feature["geometry"])
+        region = feature["properties"]["region"]
+        for poly in getattr(geom, "geoms", [geom]):
+            ax.fill(*poly.exterior.xy, color=REGION_COLORS[region], alpha=0.35, lw=0)
+        if region == "crosswalk":
+            ax.annotate(
+                feature["properties"]["arm"], geom.centroid.coords[0], ha="center", fontsize=12
+            )
+    if tracks is not None:
+        for _, track in tracks.groupby("track_id", sort=False):
+            ax.plot(track["x"], track["y"], lw=0.5, color="black", alpha=0.6)
+        pad = 8.0
+        ax.set_xlim(tracks["x"].min() - pad, tracks["x"].max() + pad)
+        ax.set_ylim(tracks["y"].min() - pad, tracks["y"].max() + pad)
+    ax.plot(*collection["properties"]["center"], marker="*", color="k", ms=14)
+    for region, color in REGION_COLORS.items():
+        ax.fill([], [], color=color, alpha=0.35, label=region)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title)
+    return ax

@@ -145,5 +145,9 @@ def test_recordings_dataset_round_trip(tmp_path):
     loaded = dataset.load()
     assert sorted(loaded) == ["City/rec_1", "City/rec_2"]
     assert loaded["City/rec_1"]().splitlines() == ["track_id,frame_id", "P1,0"]
+    dataset.save({"City/rec_2": frame})  # a smaller set of recordings leaves no stale one
+    assert sorted(dataset.load()) == ["City/rec_2"]
+    dataset.save({})
+    assert sorted(dataset.load()) == ["City/rec_2"]
     with pytest.raises(Exception, match="does not exist"):
         RecordingsDataset(str(tmp_path / "missing")).load()

@@ -34,12 +34,16 @@ from ped_pipeline.clustering import (
 log = logging.getLogger(__name__)
 
 
-def make_chunk_history(chunks: pd.DataFrame, track_split: pd.DataFrame,
-                       history_splits: list[str]) -> pd.DataFrame:
+def make_chunk_history(
+    chunks: pd.DataFrame, track_split: pd.DataFrame, history_splits: list[str]
+) -> pd.DataFrame:
     """chunks + track_split → one row per chunk: chunk_id, track_id, split, in_history."""
     history = chunk_history(chunks, track_split, history_splits)
-    log.info("cluster: %d history chunks, %d other chunks", history["in_history"].sum(),
-             (~history["in_history"]).sum())
+    log.info(
+        "cluster: %d history chunks, %d other chunks",
+        history["in_history"].sum(),
+        (~history["in_history"]).sum(),
+    )
     return history
 
 
@@ -50,37 +54,66 @@ def make_raw_features(chunks: pd.DataFrame, history: pd.DataFrame) -> tuple[pd.D
     return table, scaler.to_dict()
 
 
-def fit_clusters(space: pd.DataFrame, history: pd.DataFrame,
-                 hdbscan_params: dict[str, Any]) -> pd.DataFrame:
+def fit_clusters(
+    space: pd.DataFrame, history: pd.DataFrame, hdbscan_params: dict[str, Any]
+) -> pd.DataFrame:
     """HDBSCAN on the history rows of a space table → chunk_id, cluster (history chunks only)."""
     ids = history.loc[history["in_history"], "chunk_id"].to_numpy()
     labels = fit_hdbscan(space_vectors(space, ids, "history vectors"), hdbscan_params)
-    log.info("cluster: %d clusters, %.0f%% noise on %d history chunks", labels.max() + 1,
-             100 * (labels == NOISE).mean(), len(labels))
+    log.info(
+        "cluster: %d clusters, %.0f%% noise on %d history chunks",
+        labels.max() + 1,
+        100 * (labels == NOISE).mean(),
+        len(labels),
+    )
     return pd.DataFrame({"chunk_id": ids, "cluster": labels})
 
 
-def build_cluster_index(space: pd.DataFrame, history_labels: pd.DataFrame,
-                        annoy_params: dict[str, Any], threshold_params: dict[str, Any],
-                        k_nearest: int, seed: int) -> ClusterIndex:
+def build_cluster_index(
+    space: pd.DataFrame,
+    history_labels: pd.DataFrame,
+    *,
+    annoy_params: dict[str, Any],
+    threshold_params: dict[str, Any],
+    k_nearest: int,
+    seed: int,
+) -> ClusterIndex:
     """Annoy index over the non-noise history chunks, with the space's rejection threshold."""
     ids = history_labels["chunk_id"].to_numpy()
     labels = history_labels["cluster"].to_numpy()
     vectors = space_vectors(space, ids, "history vectors")
-    index = build_index(ids, vectors, labels, n_trees=annoy_params["n_trees"],
-                        search_k=annoy_params["search_k"], metric=annoy_params["metric"],
-                        seed=seed, n_jobs=annoy_params.get("n_jobs", 1), k_nearest=k_nearest)
-    loo = leave_one_out_distances(vectors, labels >= 0, index.metric,
-                                  annoy_params.get("block_elements", 1 << 22))
+    index = build_index(
+        ids,
+        vectors,
+        labels,
+        n_trees=annoy_params["n_trees"],
+        search_k=annoy_params["search_k"],
+        metric=annoy_params["metric"],
+        seed=seed,
+        n_jobs=annoy_params.get("n_jobs", 1),
+        k_nearest=k_nearest,
+    )
+    loo = leave_one_out_distances(
+        vectors, labels >= 0, index.metric, annoy_params.get("block_elements", 1 << 22)
+    )
     index.threshold, index.threshold_info = threshold_from_rule(
-        threshold_params["rule"], loo, threshold_params["percentile"], threshold_params["fixed_value"])
-    log.info("cluster: index of %d chunks, threshold %s (%s)", len(index), index.threshold,
-             threshold_params["rule"])
+        threshold_params["rule"],
+        loo,
+        threshold_params["percentile"],
+        threshold_params["fixed_value"],
+    )
+    log.info(
+        "cluster: index of %d chunks, threshold %s (%s)",
+        len(index),
+        index.threshold,
+        threshold_params["rule"],
+    )
     return index
 
 
-def evaluate_index(index: ClusterIndex, space: pd.DataFrame, history: pd.DataFrame,
-                   annoy_params: dict[str, Any]) -> tuple[pd.DataFrame, dict[str, Any]]:
+def evaluate_index(
+    index: ClusterIndex, space: pd.DataFrame, history: pd.DataFrame, annoy_params: dict[str, Any]
+) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Assign the test chunks with the index; compare Annoy's labels with the exact neighbour's.
 
     Returns the test assignments (chunk_id, assigned, nearest_cluster, distance, accepted,
@@ -89,24 +122,38 @@ def evaluate_index(index: ClusterIndex, space: pd.DataFrame, history: pd.DataFra
     test_ids = history.loc[~history["in_history"], "chunk_id"].to_numpy()
     queries = space_vectors(space, test_ids, "test vectors").reshape(len(test_ids), index.dimension)
     items = space_vectors(space, index.chunk_ids, "indexed vectors") if len(index) else None
-    assignment, summary = compare_with_exact(index, queries, items,
-                                             annoy_params.get("block_elements", 1 << 22))
+    assignment, summary = compare_with_exact(
+        index, queries, items, annoy_params.get("block_elements", 1 << 22)
+    )
     summary["threshold_info"] = index.threshold_info
     if "agreement" in summary:
-        log.info("cluster: Annoy agrees with the exact neighbour on %.1f%% of %d test chunks, "
-                 "%.1f%% beyond the threshold", 100 * summary["agreement"], len(test_ids),
-                 100 * summary["share_beyond_threshold"])
-    table = pd.DataFrame({
-        "chunk_id": test_ids, "assigned": assignment.cluster,
-        "nearest_cluster": assignment.nearest_cluster, "distance": assignment.distance,
-        "accepted": assignment.accepted, "nearest_chunk_id": assignment.chunk_id,
-    })
+        log.info(
+            "cluster: Annoy agrees with the exact neighbour on %.1f%% of %d test chunks, "
+            "%.1f%% beyond the threshold",
+            100 * summary["agreement"],
+            len(test_ids),
+            100 * summary["share_beyond_threshold"],
+        )
+    table = pd.DataFrame(
+        {
+            "chunk_id": test_ids,
+            "assigned": assignment.cluster,
+            "nearest_cluster": assignment.nearest_cluster,
+            "distance": assignment.distance,
+            "accepted": assignment.accepted,
+            "nearest_chunk_id": assignment.chunk_id,
+        }
+    )
     return table, summary
 
 
-def make_cluster_labels(history: pd.DataFrame, raw_labels: pd.DataFrame,
-                        transformer_labels: pd.DataFrame, raw_test: pd.DataFrame,
-                        transformer_test: pd.DataFrame) -> pd.DataFrame:
+def make_cluster_labels(
+    history: pd.DataFrame,
+    raw_labels: pd.DataFrame,
+    transformer_labels: pd.DataFrame,
+    raw_test: pd.DataFrame,
+    transformer_test: pd.DataFrame,
+) -> pd.DataFrame:
     """``cluster_labels``: one row per chunk.
 
     ``raw_cluster`` / ``transformer_cluster``: HDBSCAN's label for history chunks (noise −1), −2
@@ -114,19 +161,30 @@ def make_cluster_labels(history: pd.DataFrame, raw_labels: pd.DataFrame,
     chunk (−1 beyond the threshold) and its distance; −2 / NaN for history chunks.
     """
     table = history[["chunk_id", "track_id", "split", "in_history"]].copy()
-    for space, fitted, test in (("raw", raw_labels, raw_test),
-                                ("transformer", transformer_labels, transformer_test)):
+    for space, fitted, test in (
+        ("raw", raw_labels, raw_test),
+        ("transformer", transformer_labels, transformer_test),
+    ):
         labels = fitted.set_index("chunk_id")["cluster"].reindex(table["chunk_id"])
         table[f"{space}_cluster"] = labels.fillna(NOT_FITTED).astype(np.int64).to_numpy()
         query = test.set_index("chunk_id").reindex(table["chunk_id"])
-        table[f"{space}_assigned"] = query["assigned"].fillna(NOT_FITTED).astype(np.int64).to_numpy()
+        table[f"{space}_assigned"] = (
+            query["assigned"].fillna(NOT_FITTED).astype(np.int64).to_numpy()
+        )
         table[f"{space}_distance"] = query["distance"].astype(float).to_numpy()
     return table
 
 
-def space_report(space: pd.DataFrame, history_labels: pd.DataFrame, index_summary: dict[str, Any],
-                 ground_truth: pd.DataFrame, hdbscan_params: dict[str, Any],
-                 report_params: dict[str, Any], seed: int) -> dict[str, Any]:
+def space_report(
+    space: pd.DataFrame,
+    history_labels: pd.DataFrame,
+    *,
+    index_summary: dict[str, Any],
+    ground_truth: pd.DataFrame,
+    hdbscan_params: dict[str, Any],
+    report_params: dict[str, Any],
+    seed: int,
+) -> dict[str, Any]:
     """Clusters, noise, sizes, silhouette (non-noise), index check and ground-truth scores of one
     space; ``ground_truth`` (chunk_id + label columns) may hold none of these chunks."""
     ids = history_labels["chunk_id"].to_numpy()
@@ -135,12 +193,22 @@ def space_report(space: pd.DataFrame, history_labels: pd.DataFrame, index_summar
     return {
         "dimension": int(vectors.shape[1]),
         "clusters": cluster_summary(labels),
-        **silhouette_non_noise(vectors, labels, hdbscan_params.get("metric", "euclidean"),
-                               report_params.get("silhouette_max_points"), seed),
+        **silhouette_non_noise(
+            vectors,
+            labels,
+            hdbscan_params.get("metric", "euclidean"),
+            report_params.get("silhouette_max_points"),
+            seed,
+        ),
         "index": index_summary,
-        "ground_truth": ground_truth_report(ids, labels, ground_truth,
-                                            list(report_params["ground_truth_columns"]),
-                                            int(report_params["n_random"]), seed),
+        "ground_truth": ground_truth_report(
+            ids,
+            labels,
+            ground_truth,
+            list(report_params["ground_truth_columns"]),
+            n_random=int(report_params["n_random"]),
+            seed=seed,
+        ),
     }
 
 
@@ -154,8 +222,9 @@ def transformer_pca_figure(space: pd.DataFrame, history_labels: pd.DataFrame, se
     return _pca_figure(space, history_labels, "Transformer embeddings", seed)
 
 
-def summarise_clusters(raw: dict[str, Any],
-                       transformer: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+def summarise_clusters(
+    raw: dict[str, Any], transformer: dict[str, Any]
+) -> tuple[dict[str, Any], dict[str, Any]]:
     """Both space reports → ``cluster_report`` (JSON) and ``cluster_metrics`` (MLflow metrics)."""
     report = {"raw": raw, "transformer": transformer}
     metrics: dict[str, Any] = {}
@@ -176,11 +245,15 @@ def summarise_clusters(raw: dict[str, Any],
                     values[f"{column}_{name}"] = scores.get(name)
         for name, value in values.items():
             if value is not None and np.isfinite(value):
-                metrics[f"cluster.{space}.{name}"] = {"value": float(value), "step": 0}
+                metrics[f"{space}.{name}"] = {"value": float(value), "step": 0}
     return report, metrics
 
 
 def _pca_figure(space: pd.DataFrame, history_labels: pd.DataFrame, title: str, seed: int) -> Figure:
     ids = history_labels["chunk_id"].to_numpy()
-    return pca_figure(space_vectors(space, ids, "history vectors"),
-                      history_labels["cluster"].to_numpy(), title, seed)
+    return pca_figure(
+        space_vectors(space, ids, "history vectors"),
+        history_labels["cluster"].to_numpy(),
+        title,
+        seed,
+    )

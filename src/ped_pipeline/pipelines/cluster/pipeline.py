@@ -4,45 +4,101 @@ from kedro.pipeline import Node, Pipeline
 
 from . import nodes
 
-SPACES = {"raw": ("raw_features", nodes.raw_pca_figure),
-          "transformer": ("embeddings", nodes.transformer_pca_figure)}
+SPACES = {
+    "raw": ("raw_features", nodes.raw_pca_figure),
+    "transformer": ("embeddings", nodes.transformer_pca_figure),
+}
 
 
 def _space(space: str, table: str, figure) -> list[Node]:
     """The same five steps for each space, on its own datasets (``<space>_...``)."""
     return [
-        Node(nodes.fit_clusters, inputs=[table, "cluster_chunk_history", "params:cluster.hdbscan"],
-             outputs=f"{space}_history_labels", name=f"fit_{space}_clusters_node"),
-        Node(nodes.build_cluster_index,
-             inputs=[table, f"{space}_history_labels", "params:cluster.annoy",
-                     "params:cluster.threshold", "params:cluster.k_nearest", "params:cluster.seed"],
-             outputs=f"{space}_cluster_index", name=f"build_{space}_index_node"),
-        Node(nodes.evaluate_index,
-             inputs=[f"{space}_cluster_index", table, "cluster_chunk_history", "params:cluster.annoy"],
-             outputs=[f"{space}_test_assignments", f"{space}_index_summary"],
-             name=f"evaluate_{space}_index_node"),
-        Node(nodes.space_report,
-             inputs=[table, f"{space}_history_labels", f"{space}_index_summary",
-                     "demo_ground_truth_chunks", "params:cluster.hdbscan", "params:cluster.report",
-                     "params:cluster.seed"],
-             outputs=f"{space}_space_report", name=f"{space}_space_report_node"),
-        Node(figure, inputs=[table, f"{space}_history_labels", "params:cluster.seed"],
-             outputs=f"{space}_pca_figure", name=f"{space}_pca_figure_node"),
+        Node(
+            nodes.fit_clusters,
+            inputs=[table, "cluster_chunk_history", "params:cluster.hdbscan"],
+            outputs=f"{space}_history_labels",
+            name=f"fit_{space}_clusters_node",
+        ),
+        Node(
+            nodes.build_cluster_index,
+            inputs={
+                "space": table,
+                "history_labels": f"{space}_history_labels",
+                "annoy_params": "params:cluster.annoy",
+                "threshold_params": "params:cluster.threshold",
+                "k_nearest": "params:cluster.k_nearest",
+                "seed": "params:cluster.seed",
+            },
+            outputs=f"{space}_cluster_index",
+            name=f"build_{space}_index_node",
+        ),
+        Node(
+            nodes.evaluate_index,
+            inputs=[
+                f"{space}_cluster_index",
+                table,
+                "cluster_chunk_history",
+                "params:cluster.annoy",
+            ],
+            outputs=[f"{space}_test_assignments", f"{space}_index_summary"],
+            name=f"evaluate_{space}_index_node",
+        ),
+        Node(
+            nodes.space_report,
+            inputs={
+                "space": table,
+                "history_labels": f"{space}_history_labels",
+                "index_summary": f"{space}_index_summary",
+                "ground_truth": "demo_ground_truth_chunks",
+                "hdbscan_params": "params:cluster.hdbscan",
+                "report_params": "params:cluster.report",
+                "seed": "params:cluster.seed",
+            },
+            outputs=f"{space}_space_report",
+            name=f"{space}_space_report_node",
+        ),
+        Node(
+            figure,
+            inputs=[table, f"{space}_history_labels", "params:cluster.seed"],
+            outputs=f"{space}_pca_figure",
+            name=f"{space}_pca_figure_node",
+        ),
     ]
 
 
 def create_pipeline(**kwargs) -> Pipeline:
-    return Pipeline([
-        Node(nodes.make_chunk_history,
-             inputs=["chunks", "track_split", "params:cluster.history_splits"],
-             outputs="cluster_chunk_history", name="cluster_chunk_history_node"),
-        Node(nodes.make_raw_features, inputs=["chunks", "cluster_chunk_history"],
-             outputs=["raw_features", "raw_feature_standardiser"], name="raw_features_node"),
-        *(n for space, (table, figure) in SPACES.items() for n in _space(space, table, figure)),
-        Node(nodes.make_cluster_labels,
-             inputs=["cluster_chunk_history", "raw_history_labels", "transformer_history_labels",
-                     "raw_test_assignments", "transformer_test_assignments"],
-             outputs="cluster_labels", name="cluster_labels_node"),
-        Node(nodes.summarise_clusters, inputs=["raw_space_report", "transformer_space_report"],
-             outputs=["cluster_report", "cluster_metrics"], name="summarise_clusters_node"),
-    ])
+    return Pipeline(
+        [
+            Node(
+                nodes.make_chunk_history,
+                inputs=["chunks", "track_split", "params:cluster.history_splits"],
+                outputs="cluster_chunk_history",
+                name="cluster_chunk_history_node",
+            ),
+            Node(
+                nodes.make_raw_features,
+                inputs=["chunks", "cluster_chunk_history"],
+                outputs=["raw_features", "raw_feature_standardiser"],
+                name="raw_features_node",
+            ),
+            *(n for space, (table, figure) in SPACES.items() for n in _space(space, table, figure)),
+            Node(
+                nodes.make_cluster_labels,
+                inputs=[
+                    "cluster_chunk_history",
+                    "raw_history_labels",
+                    "transformer_history_labels",
+                    "raw_test_assignments",
+                    "transformer_test_assignments",
+                ],
+                outputs="cluster_labels",
+                name="cluster_labels_node",
+            ),
+            Node(
+                nodes.summarise_clusters,
+                inputs=["raw_space_report", "transformer_space_report"],
+                outputs=["cluster_report", "cluster_metrics"],
+                name="summarise_clusters_node",
+            ),
+        ]
+    )

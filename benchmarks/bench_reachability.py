@@ -1,0 +1,204 @@
+"""Benchmark of ``ped_pipeline.reachability.reachable_sets`` (issue #4, METHOD.md §4).
+
+One 48-step prediction, order 50, at T = 1,000, 5,000, 15,000 and 50,000 data columns, with the
+paper's options (measured input, signed-max U, 5 mm W, absolute frame: the data-driven term is real
+work), with the defaults, and with the paper's options plus ``zp_reduction=10``. History = full 50-row chunks of the SinD sample's Chongqing recording
+(../shared/sind), drawn with replacement to reach T. Each configuration runs in a fresh
+single-threaded subprocess, so its peak RSS is its own.
+
+    python benchmarks/bench_reachability.py [--out benchmarks/results/reachability.json] [--quick]
+
+Writes JSON to stdout and to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"  # one core
+
+ROOT = Path(__file__).resolve().parents[1]
+CSV = ROOT / ".." / "shared" / "sind" / "Chongqing" / "6_22_NR_1" / "Ped_smoothed_tracks.csv"
+SIZES = (1_000, 5_000, 15_000, 50_000)
+OPTION_SETS = {
+    "paper": {
+        "input_definition": "measured",
+        "input_set": "signed_max",
+        "noise": "paper",
+        "frame": "absolute",
+    },
+    "defaults": {},
+    # Not part of the issue's table: the sound outer approximation of Z_P (ŝ ≥ s), for its cost.
+    "paper_zp10": {
+        "input_definition": "measured",
+        "input_set": "signed_max",
+        "noise": "paper",
+        "frame": "absolute",
+        "zp_reduction": 10,
+    },
+}
+REFERENCE = {
+    "source": "issue #4: the reference code on this kind of machine",
+    "seconds": {"539": 1.2, "2205": 10.3, "3500": "22-29"},
+    "memory_bytes": "16 * T**2",
+    "limit": "refuses T >~ 15,000 (~306 chunks)",
+}
+
+
+def chunks() -> tuple[object, object]:
+    """Full 50-row chunks (x, y, vx, vy) of the Chongqing recording and one p₀ in its frame."""
+    import numpy as np
+    import pandas as pd
+
+    table = pd.read_csv(CSV).sort_values(["track_id", "frame_id"])
+    out = []
+    for _, rows in table.groupby("track_id"):
+        v = rows[["x", "y", "vx", "vy"]].to_numpy(dtype=np.float64)
+        out.extend(v[i * 50 : (i + 1) * 50] for i in range(len(v) // 50))
+    data = np.array(out)
+    return data, data[len(data) // 2, -1, :2].copy()
+
+
+def worker(t_target: int, option_set: str, repeats: int) -> dict[str, object]:
+    """Time one configuration in this process; report per-prediction times and peak RSS."""
+    import resource
+    import tracemalloc
+
+    import numpy as np
+
+    from ped_pipeline.reachability import reachable_sets
+
+    data, p0 = chunks()
+    k = max(1, round(t_target / 49))
+    history = data[np.random.default_rng(0).integers(0, len(data), size=k)]
+    options = OPTION_SETS[option_set]
+    rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    tracemalloc.start()
+    result = reachable_sets(history, p0, **options)  # warm-up, and the allocations of one run
+    traced_peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = reachable_sets(history, p0, **options)
+        times.append(time.perf_counter() - start)
+    times_ms = np.array(times) * 1e3
+    return {
+        "T": result.T,
+        "options": option_set,
+        "ms_median": round(float(np.median(times_ms)), 3),
+        "ms_min": round(float(times_ms.min()), 3),
+        "repeats": repeats,
+        "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "rss_before_mib": round(rss_before / 1024, 1),
+        "traced_peak_mib": round(traced_peak / 2**20, 2),
+        "history_mib": round(history.nbytes / 2**20, 2),
+        "final_area_m2": float(result.sets[-1].area()),
+        "residual_share": result.residual_share,
+        "s_final": float(result.s[-1]),
+    }
+
+
+EFFECTS = {
+    "defaults": {},
+    "input_definition=measured": {"input_definition": "measured"},
+    "input_set=signed_max": {"input_set": "signed_max"},
+    "noise=paper": {"noise": "paper"},
+    "frame=absolute": {"frame": "absolute"},
+    "noise_quantile=0.99, measured input": {"input_definition": "measured", "noise_quantile": 0.99},
+    "measured input, noise=paper": {"input_definition": "measured", "noise": "paper"},
+    "paper options (all four)": OPTION_SETS["paper"],
+    "paper options, zp_reduction=10": OPTION_SETS["paper_zp10"],
+}
+
+
+def option_effects() -> dict[str, dict[str, float]]:
+    """Mean/median final area and inclusion at 4.8 s on the SinD sample (Changchun + Chongqing,
+    all 386 instances; history = the 30 nearest full chunks of the same recording by standardised
+    chunk means, own track excluded), the protocol of tests/reachability/test_sind.py."""
+    import numpy as np
+
+    sys.path.insert(0, str(ROOT))
+    from ped_pipeline.reachability import reachable_sets
+    from tests.reachability.conftest import RECORDINGS, load_recording, nearest_history
+
+    cases = []
+    for path in RECORDINGS.values():
+        rec = load_recording(path)
+        cases += [(rec, i, nearest_history(rec, i)) for i in range(len(rec.p0))]
+    out = {}
+    for name, options in EFFECTS.items():
+        areas, inside, share = [], [], []
+        for rec, i, history in cases:
+            result = reachable_sets(history, rec.p0[i], **options)
+            areas.append(result.sets[-1].area())
+            inside.append(bool(result.sets[-1].contains(rec.truth[i, -1])))
+            share.append(result.residual_share)
+        out[name] = {
+            "instances": len(areas),
+            "mean_final_area_m2": float(np.mean(areas)),
+            "median_final_area_m2": float(np.median(areas)),
+            "inclusion_4_8s": float(np.mean(inside)),
+            "mean_residual_share": float(np.mean(share)),
+        }
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "reachability.json"))
+    parser.add_argument("--quick", action="store_true", help="fewer repeats")
+    parser.add_argument(
+        "--effects", action="store_true", help="also measure each option's effect on SinD (~30 s)"
+    )
+    parser.add_argument(
+        "--worker", nargs=3, metavar=("T", "OPTIONS", "REPEATS"), help=argparse.SUPPRESS
+    )
+    args = parser.parse_args()
+    if args.worker:
+        t, option_set, repeats = args.worker
+        sys.stdout.write(json.dumps(worker(int(t), option_set, int(repeats))) + "\n")
+        return
+    load_before = os.getloadavg()[0]
+    rows = []
+    for t in SIZES:
+        for option_set in OPTION_SETS:
+            repeats = (5 if args.quick else 30) if t < 50_000 else (3 if args.quick else 10)
+            proc = subprocess.run(
+                [sys.executable, __file__, "--worker", str(t), option_set, str(repeats)],
+                capture_output=True,
+                text=True,
+                check=True,
+                env={**os.environ, "PYTHONPATH": str(ROOT / "src")},
+            )
+            rows.append(json.loads(proc.stdout))
+    report = {
+        "benchmark": "reachable_sets, 48 steps, order 50, one core",
+        "machine": {
+            "python": platform.python_version(),
+            "cpu": platform.processor() or platform.machine(),
+            "cores": os.cpu_count(),
+        },
+        "load_average_1min": {"before": load_before, "after": os.getloadavg()[0]},
+        "results": rows,
+        "reference": REFERENCE,
+    }
+    if args.effects:
+        report["sind_option_effects"] = option_effects()
+    text = json.dumps(report, indent=2)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text + "\n")
+    sys.stdout.write(text + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,31 @@
+# Reachable sets of the methods that need no learning: baseline, labeling oracle, physics bound
+# (docs/selection.md). The evaluation engineer adds the cluster methods to `methods`.
+reachability:
+  methods: [baseline, labeling, physics]   # registered selectors (+ all_history) and physics
+  history: continuation   # continuation: the 50 rows after the matched chunk's end; matched: the paper
+  steps: 48               # R_1..R_48 = 4.8 s ahead of p0
+  intersections: null     # evaluate only these intersections' tracks (null: all)
+  cv_folds: null          # null: test split only; F: F-fold cross-validation by track
+  n_jobs: -1              # process pool size for the instances (-1: all cores, 1: no pool)
+  seed: 42                # fold assignment
+  progress: true          # tqdm progress bar
+  baseline:
+    zone_generators: null # polyline must pass through <p0, G>; null: options.x0_generators (paper)
+  labeling:
+    zone_generators: [[2.0, 0.0, 1.0], [0.0, 2.0, 0.6]]   # location filter (paper)
+    heading_tolerance: 0.39269908169872414                 # pi/8 rad, wrapped at +-pi
+  physics:
+    a_max: 0.5            # m/s^2 per axis, or auto: smallest a_max reaching `target` at 4.8 s
+    target: 0.95          # on the validation tracks' instances (auto only)
+  regions:                # regions derived from lanelet2 maps
+    sidewalk_width: 8.0   # m, band around the carriageway (reference code)
+    crosswalk_margin: 1.5 # m, map crosswalks widened into the road
+  options:                # ped_pipeline.reachability.ReachabilityOptions
+    order: 50
+    x0_generators: [[0.5, 0.0, 0.25], [0.0, 0.5, 0.15]]
+    noise: fitted         # fitted | paper | [[w1x, ...], [w1y, ...]]
+    noise_quantile: 1.0
+    input_set: deviation  # deviation | signed_max (paper code)
+    input_definition: finite_difference   # finite_difference | measured (paper)
+    frame: relative       # relative | absolute (paper)
+    dt: 0.1001

@@ -1,0 +1,23 @@
+"""The trajectory encoder: model, normalisation, training, embeddings, baselines (no Kedro)."""
+
+from ped_pipeline.encoder.baselines import (
+    chunk_mean_fill,
+    interpolation_fill,
+    learning_check,
+    masked_mse,
+)
+from ped_pipeline.encoder.embed import embed_chunks, reconstruct
+from ped_pipeline.encoder.model import (
+    SIZE_FIELDS,
+    EncoderConfig,
+    MaskedBatchNorm1d,
+    TrajectoryEncoder,
+)
+from ped_pipeline.encoder.normalisation import Normaliser, fit_normaliser
+from ped_pipeline.encoder.train import TrainConfig, TrainResult, train_encoder
+
+__all__ = [
+    "SIZE_FIELDS", "EncoderConfig", "MaskedBatchNorm1d", "Normaliser", "TrainConfig", "TrainResult",
+    "TrajectoryEncoder", "chunk_mean_fill", "embed_chunks", "fit_normaliser", "interpolation_fill",
+    "learning_check", "masked_mse", "reconstruct", "train_encoder",
+]

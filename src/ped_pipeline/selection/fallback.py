@@ -1,0 +1,125 @@
+"""The fallback chain: never a dropped pedestrian (METHOD.md §5; issue item 6).
+
+A method's selection either names history chunks or says why it has none (a *reason*:
+``no_data``, ``unavailable``, ``no_continuation`` …). The chain, first step that yields sets:
+
+1. the method's own chunks → status ``ok``;
+2. all history chunks of the pedestrian's own intersection → ``fallback_history:<reason>``;
+3. the physics bound → ``fallback_physics:<reason>``.
+
+A reachability failure (an exception of the core, or non-finite sets) is a reason too
+(``reach_error``). No size cap: a huge set is reported, not dropped.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ped_pipeline.reachability import ReachabilityResult
+
+from .history import HistoryBank, rotate_about_start
+
+OK = "ok"
+FALLBACK_HISTORY = "fallback_history"
+FALLBACK_PHYSICS = "fallback_physics"
+
+
+@dataclass(frozen=True)
+class Selection:
+    """What a method chose: positions in the fold's history bank, or the reason it chose none.
+
+    ``rotation``: optional angle per selected chunk (rad), applied about the chunk's row 0.
+    """
+
+    index: np.ndarray | None = None
+    reason: str | None = None
+    rotation: np.ndarray | None = None
+
+    @classmethod
+    def none(cls, reason: str) -> Selection:
+        return cls(index=None, reason=reason)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """Result of the chain: status, the reason if it fell back, the sets (None = physics bound),
+    chunks selected (before the continuation filter) and used, and chunks dropped for lack of
+    continuation rows."""
+
+    status: str
+    reason: str | None
+    result: ReachabilityResult | None
+    k_selected: int
+    k_used: int
+    dropped: int
+
+
+def _finite(result: ReachabilityResult) -> bool:
+    return all(np.isfinite(r.center).all() and np.isfinite(r.generators).all() for r in result.sets)
+
+
+def _try(
+    reach: Callable[[np.ndarray], ReachabilityResult], history: np.ndarray
+) -> tuple[ReachabilityResult | None, str | None]:
+    try:
+        result = reach(history)
+    except (ValueError, np.linalg.LinAlgError, FloatingPointError, OverflowError):
+        return None, "reach_error"
+    return (result, None) if _finite(result) else (None, "reach_error")
+
+
+def run_chain(
+    selection: Selection,
+    bank: HistoryBank,
+    intersection: str,
+    mode: str,
+    reach: Callable[[np.ndarray], ReachabilityResult],
+    *,
+    own_intersection_only: bool = False,
+) -> Outcome:
+    """Apply the chain to one method's selection for one pedestrian.
+
+    Args:
+        selection: the method's :class:`Selection`.
+        bank: the fold's history (never holds a test track of the fold).
+        intersection: the pedestrian's intersection.
+        mode: ``matched`` or ``continuation``.
+        reach: history (K, L, 4) → reachable sets (the core with the run's options and p₀).
+        own_intersection_only: drop selected chunks of other intersections (``frame: absolute``).
+    """
+    reason = selection.reason
+    k_selected = dropped = 0
+    if reason is None:
+        index = np.asarray(selection.index if selection.index is not None else [], dtype=np.int64)
+        rotation = selection.rotation
+        if own_intersection_only and len(index):
+            keep = bank.intersection[index] == intersection
+            index = index[keep]
+            rotation = None if rotation is None else np.asarray(rotation)[keep]
+        k_selected = len(index)
+        if rotation is not None:
+            rotation = (
+                np.asarray(rotation)[bank.has_continuation[index]]
+                if mode == "continuation"
+                else rotation
+            )
+        history, dropped = bank.history(index, mode)
+        if len(history) == 0:
+            reason = "no_continuation" if dropped else "no_data"
+        else:
+            if rotation is not None:
+                history = rotate_about_start(history, rotation)
+            result, reason = _try(reach, history)
+            if result is not None:
+                return Outcome(OK, None, result, k_selected, len(history), dropped)
+    history, _ = bank.history(bank.of_intersection(intersection), mode)
+    if len(history):
+        result, error = _try(reach, history)
+        if result is not None:
+            return Outcome(
+                f"{FALLBACK_HISTORY}:{reason}", reason, result, k_selected, len(history), dropped
+            )
+    return Outcome(f"{FALLBACK_PHYSICS}:{reason}", reason, None, k_selected, 0, dropped)
