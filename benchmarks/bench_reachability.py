@@ -4,7 +4,8 @@ One 48-step prediction, order 50, at T = 1,000, 5,000, 15,000 and 50,000 data co
 paper's options (measured input, signed-max U, 5 mm W, absolute frame: the data-driven term is real
 work), with the defaults, and with the paper's options plus ``zp_reduction=10``. History = full 50-row chunks of the SinD sample's Chongqing recording
 (../shared/sind), drawn with replacement to reach T. Each configuration runs in a fresh
-single-threaded subprocess, so its peak RSS is its own.
+single-threaded subprocess, so its peak RSS is its own, once with the default allocator and once
+with glibc's trim/mmap thresholds raised (see ALLOCATORS).
 
     python benchmarks/bench_reachability.py [--out benchmarks/results/reachability.json] [--quick]
 
@@ -45,12 +46,29 @@ OPTION_SETS = {
         "zp_reduction": 10,
     },
 }
+# glibc returns freed heap memory to the OS above a (dynamic) trim threshold, so a small fresh
+# process pays page faults for every T-sized array of every call once T ≳ 10,000 (~2 µs each in
+# this VM); a process that has handled larger arrays (the pipeline) or one tuned like this does not.
+ALLOCATORS = {
+    "default": {},
+    "tuned": {"MALLOC_TRIM_THRESHOLD_": str(256 << 20), "MALLOC_MMAP_THRESHOLD_": str(256 << 20)},
+}
 REFERENCE = {
     "source": "issue #4: the reference code on this kind of machine",
     "seconds": {"539": 1.2, "2205": 10.3, "3500": "22-29"},
     "memory_bytes": "16 * T**2",
     "limit": "refuses T >~ 15,000 (~306 chunks)",
 }
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 def chunks() -> tuple[object, object]:
@@ -67,7 +85,7 @@ def chunks() -> tuple[object, object]:
     return data, data[len(data) // 2, -1, :2].copy()
 
 
-def worker(t_target: int, option_set: str, repeats: int) -> dict[str, object]:
+def worker(t_target: int, option_set: str, repeats: int, min_seconds: float) -> dict[str, object]:
     """Time one configuration in this process; report per-prediction times and peak RSS."""
     import resource
     import tracemalloc
@@ -86,17 +104,22 @@ def worker(t_target: int, option_set: str, repeats: int) -> dict[str, object]:
     traced_peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     times = []
-    for _ in range(repeats):
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    begin = time.perf_counter()
+    while len(times) < repeats or time.perf_counter() - begin < min_seconds:
         start = time.perf_counter()
         result = reachable_sets(history, p0, **options)
         times.append(time.perf_counter() - start)
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults
     times_ms = np.array(times) * 1e3
     return {
         "T": result.T,
         "options": option_set,
+        "allocator": "tuned" if "MALLOC_TRIM_THRESHOLD_" in os.environ else "default",
+        "minor_page_faults_per_call": round(faults / len(times), 1),
         "ms_median": round(float(np.median(times_ms)), 3),
         "ms_min": round(float(times_ms.min()), 3),
-        "repeats": repeats,
+        "repeats": len(times),
         "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
         "rss_before_mib": round(rss_before / 1024, 1),
         "traced_peak_mib": round(traced_peak / 2**20, 2),
@@ -155,36 +178,49 @@ def option_effects() -> dict[str, dict[str, float]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "reachability.json"))
-    parser.add_argument("--quick", action="store_true", help="fewer repeats")
+    parser.add_argument("--quick", action="store_true", help="fewer repeats (a smoke test)")
     parser.add_argument(
         "--effects", action="store_true", help="also measure each option's effect on SinD (~30 s)"
     )
     parser.add_argument(
-        "--worker", nargs=3, metavar=("T", "OPTIONS", "REPEATS"), help=argparse.SUPPRESS
+        "--worker", nargs=4, metavar=("T", "OPTIONS", "REPEATS", "SECONDS"), help=argparse.SUPPRESS
     )
     args = parser.parse_args()
     if args.worker:
-        t, option_set, repeats = args.worker
-        sys.stdout.write(json.dumps(worker(int(t), option_set, int(repeats))) + "\n")
+        t, option_set, repeats, seconds = args.worker
+        sys.stdout.write(
+            json.dumps(worker(int(t), option_set, int(repeats), float(seconds))) + "\n"
+        )
         return
     load_before = os.getloadavg()[0]
     rows = []
-    for t in SIZES:
-        for option_set in OPTION_SETS:
-            repeats = (5 if args.quick else 30) if t < 50_000 else (3 if args.quick else 10)
-            proc = subprocess.run(
-                [sys.executable, __file__, "--worker", str(t), option_set, str(repeats)],
-                capture_output=True,
-                text=True,
-                check=True,
-                env={**os.environ, "PYTHONPATH": str(ROOT / "src")},
-            )
-            rows.append(json.loads(proc.stdout))
+    for allocator, env in ALLOCATORS.items():
+        for t in SIZES:
+            for option_set in OPTION_SETS:
+                # Each configuration repeats for at least this long: the machine may be shared.
+                repeats, seconds = (5, 0.2) if args.quick else (20, 1.0)
+                proc = subprocess.run(
+                    [
+                        sys.executable,
+                        __file__,
+                        "--worker",
+                        str(t),
+                        option_set,
+                        str(repeats),
+                        str(seconds),
+                    ],
+                    capture_output=True,
+                    text=True,
+                    check=True,
+                    env={**os.environ, "PYTHONPATH": str(ROOT / "src"), **env},
+                )
+                rows.append(json.loads(proc.stdout))
+                assert rows[-1]["allocator"] == allocator
     report = {
         "benchmark": "reachable_sets, 48 steps, order 50, one core",
         "machine": {
             "python": platform.python_version(),
-            "cpu": platform.processor() or platform.machine(),
+            "cpu": _cpu_model(),
             "cores": os.cpu_count(),
         },
         "load_average_1min": {"before": load_before, "after": os.getloadavg()[0]},

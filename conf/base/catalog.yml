@@ -226,3 +226,80 @@ demo_ground_truth_chunks:
   metadata:
     kedro-viz:
       layer: raw
+
+# ---------------------------------------------------------------- train
+# The encoder and its input normalisation are one product (docs/encoder.md), written together by
+# every training run to 06_models (the latest pair, read by embed) and logged to MLflow under
+# model/ (every run's pair; load an older one with run_id). Not `versioned: true` here: Kedro 1.7
+# rejects a versioned dataset inside MlflowArtifactDataset (VersionAlreadyExistsError, the inner
+# dataset gets its own save version); TorchModelDataset itself supports versioning.
+encoder_normalisation:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: json.JSONDataset
+    filepath: ${globals:data_root}/06_models/encoder_normalisation.json
+  artifact_path: model
+  metadata:
+    kedro-viz:
+      layer: models
+
+encoder_model:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: ped_pipeline.datasets.torch_model.TorchModelDataset
+    filepath: ${globals:data_root}/06_models/encoder_model.pt
+  artifact_path: model
+  metadata:
+    kedro-viz:
+      layer: models
+
+training_history:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: json.JSONDataset
+    filepath: ${globals:data_root}/08_reporting/training_history.json
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+training_metrics:  # encoder.train_loss, encoder.validation_loss per epoch (step = epoch), encoder.best_epoch ...
+  type: kedro_mlflow.io.metrics.MlflowMetricsHistoryDataset
+  prefix: encoder
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+training_curve:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: matplotlib.MatplotlibDataset
+    filepath: ${globals:data_root}/08_reporting/training_curve.png
+    save_args:
+      dpi: 120
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+learning_check_report:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: json.JSONDataset
+    filepath: ${globals:data_root}/08_reporting/learning_check.json
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+learning_check_metrics:  # learning_check.model_mse, .interpolation_mse, .chunk_mean_mse
+  type: kedro_mlflow.io.metrics.MlflowMetricsHistoryDataset
+  prefix: learning_check
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+# ---------------------------------------------------------------- embed
+embeddings:  # chunk_id + e0..e{d_model-1}, one row per chunk
+  type: pandas.ParquetDataset
+  filepath: ${globals:data_root}/07_model_output/embeddings.parquet
+  metadata:
+    kedro-viz:
+      layer: model_output

@@ -114,3 +114,13 @@ def test_queries_of_the_wrong_size_are_refused():
     with pytest.raises(ValueError, match="metric"):
         build_index(IDS, ITEMS, LABELS, metric="hamming")
     assert index.assign(np.zeros((0, 5))).cluster.shape == (0,)
+
+
+def test_same_seed_same_trees_same_answers():
+    queries = RNG.normal(size=(30, 5))
+    first, second = (
+        build_index(IDS, ITEMS, LABELS, n_trees=3, search_k=5, seed=11).query(queries, 4)
+        for _ in range(2)
+    )
+    np.testing.assert_array_equal(first[0], second[0])
+    np.testing.assert_array_equal(first[1], second[1])

@@ -172,6 +172,8 @@ class Dropout(nn.Module):
 class SelfAttention(nn.Module):
     """Multi-head self-attention with a key-padding mask (same parameters as nn.MultiheadAttention)."""
 
+    batch_first = True  # tensors are (B, L, D); nn.TransformerEncoder reads this
+
     def __init__(self, config: EncoderConfig):
         super().__init__()
         self.n_heads = config.n_heads
@@ -189,8 +191,8 @@ class SelfAttention(nn.Module):
         allowed = ~padding[:, None, None, :]  # (B, 1, 1, L)
         if is_causal:
             allowed = allowed & torch.ones(L, L, dtype=torch.bool, device=x.device).tril()
-        if attn_mask is not None:
-            allowed = allowed & (attn_mask if attn_mask.dtype == torch.bool else attn_mask == 0)
+        if attn_mask is not None:  # nn semantics: True or −inf = may not attend (0/−inf masks only)
+            allowed = allowed & (~attn_mask if attn_mask.dtype == torch.bool else attn_mask == 0)
         if self.training and self.dropout_p > 0:
             att = (q @ k.transpose(-2, -1)) * (1.0 / math.sqrt(k.size(-1)))  # (B, H, L, L)
             att = att.masked_fill(~allowed, float("-inf")).softmax(dim=-1)

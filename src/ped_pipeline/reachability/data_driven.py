@@ -136,6 +136,9 @@ class ReachabilityOptions:
             fix("zp_reduction", int(zr))
 
 
+_DEFAULT_OPTIONS = ReachabilityOptions()
+
+
 # ---------------------------------------------------------------------------------- matrix zonotopes
 @dataclass(frozen=True)
 class MatrixZonotope:
@@ -224,12 +227,15 @@ class DataDrivenModel:
         """
         pt = np.linalg.pinv(d @ d.T, hermitian=True) @ d  # Pᵀ = (DDᵀ)⁺D, (4, T)
         c_ls = x_plus @ pt.T  # X₊P, (2, 4)
-        residuals = x_plus - c_ls @ d  # (2, T)
+        residuals = c_ls @ d
+        np.subtract(x_plus, residuals, out=residuals)  # X₊ − C·D, (2, T)
         if isinstance(noise, Zonotope):
             w = noise
         elif isinstance(noise, str) and noise == "fitted":
-            a = np.abs(residuals)
-            half = a.max(axis=1) if noise_quantile >= 1 else np.quantile(a, noise_quantile, axis=1)
+            if noise_quantile >= 1:
+                half = np.maximum(residuals.max(axis=1), -residuals.min(axis=1))
+            else:
+                half = np.quantile(np.abs(residuals), noise_quantile, axis=1)
             w = Zonotope(np.zeros(2), np.diag(half))
         elif isinstance(noise, str) and noise == "paper":
             w = Zonotope(np.zeros(2), np.array(PAPER_NOISE))
@@ -257,7 +263,7 @@ class DataDrivenModel:
         zp = self.Pt if self.zp_reduced is None else self.zp_reduced
         return float(np.abs(z @ zp).sum())
 
-    def centre_terms(self, z: FloatArray, block: int = 2048) -> FloatArray:
+    def centre_terms(self, z: FloatArray, block: int = 1024) -> FloatArray:
         """h_{Z_P}(z_k) for many centres z (m, 4) at once: (m,). The data columns are taken in
         blocks through one reused m × ``block`` buffer (measured faster here than allocating a
         large temporary per block), so the extra memory is m × ``block``, not m × T."""
@@ -393,7 +399,8 @@ class ReachabilityResult:
         residual_share: share of the residuals x_{k+1} − C[x_k; u_k] that lie in W.
         s: data-driven factor s_k of each step k = 0..steps−1 (the length of the s·w_l terms).
         C: centre of M_Σ, (2, 4) ≈ [I, dt·I].
-        input_sets: U_0 … U_{steps−1} as used (the last one repeated past the chunk length).
+        input_centers, input_half_widths: (steps, 2) each, the boxes U_k used (the last one
+            repeated past the chunk length); :attr:`input_sets` gives them as zonotopes.
         options: the options used.
     """
 
@@ -403,8 +410,17 @@ class ReachabilityResult:
     residual_share: float
     s: FloatArray
     C: FloatArray
-    input_sets: list[Zonotope]
+    input_centers: FloatArray
+    input_half_widths: FloatArray
     options: ReachabilityOptions
+
+    @property
+    def input_sets(self) -> list[Zonotope]:
+        """U_0 … U_{steps−1} = ⟨m_k, diag(h_k)⟩ as used."""
+        return [
+            Zonotope(m, np.diag(h))
+            for m, h in zip(self.input_centers, self.input_half_widths, strict=True)
+        ]
 
     def areas(self) -> FloatArray:
         """Exact area of every R_k, m²."""
@@ -491,7 +507,7 @@ def reachable_sets(
     Raises:
         ValueError: empty history (K = 0), malformed arrays, or an invalid option (named).
     """
-    opts = ReachabilityOptions() if options is None else options
+    opts = _DEFAULT_OPTIONS if options is None else options
     if overrides:
         opts = dataclasses.replace(opts, **overrides)
     h, p = _validated(history, p0, steps)
@@ -510,8 +526,7 @@ def reachable_sets(
         residual_share=model.residual_share,
         s=s,
         C=model.C,
-        input_sets=[
-            Zonotope._trusted(m, np.diag(w)) for m, w in zip(u_center, u_half, strict=True)
-        ],
+        input_centers=u_center,
+        input_half_widths=u_half,
         options=opts,
     )

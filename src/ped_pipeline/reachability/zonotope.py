@@ -220,7 +220,7 @@ class Zonotope:
         the shoelace area of :meth:`vertices`. Degenerate zonotopes (≤ 1 direction) have area 0.
         """
         self._require_2d("area")
-        g = _sorted_directions_2d(self.generators)
+        g = _folded_sorted_2d(self.generators)  # zero generators add 0, parallel ones det = 0
         if g.shape[1] < 2:
             return 0.0
         s = np.cumsum(g, axis=1) - g  # S_j = Σ_{i<j} g_i
@@ -270,31 +270,28 @@ class Zonotope:
 def reduce_girard(generators: FloatArray, order: float) -> FloatArray:
     """Girard's order reduction of a generator matrix with CORA's rule (see :meth:`Zonotope.reduce`).
 
-    Returns the reduced generator matrix: the kept generators in their original order, then the
-    box diag(Σ|g_reduced|).
+    Returns the reduced generator matrix: the kept generators (in partition order; the order of
+    generators does not change the set), then the box diag(Σ|g_reduced|).
     """
     if order < 1:
         raise ValueError(f"reduction order must be ≥ 1, got {order}")
     a = np.abs(generators)
     n = a.shape[0]
-    if n == 2:  # the same, with fewer array operations
-        norm1, score = a[0] + a[1], np.minimum(a[0], a[1])
-    else:
-        norm1 = a.sum(axis=0)
-        score = norm1 - a.max(axis=0)  # ‖g‖₁ − ‖g‖∞
+    norm1 = a[0] + a[1] if n == 2 else a.sum(axis=0)
     g = generators
     if not norm1.all():  # CORA deletes zero generators first
         nonzero = norm1 > 0
-        g, a, score = g[:, nonzero], a[:, nonzero], score[nonzero]
+        g, a, norm1 = g[:, nonzero], a[:, nonzero], norm1[nonzero]
     q = g.shape[1]
     if q <= n * order:
         return g
     n_boxed = q - int(np.floor(n * (order - 1)))  # CORA keeps ⌊n(order − 1)⌋
     if n_boxed >= q:
         return np.diag(a.sum(axis=1))
+    score = np.minimum(a[0], a[1]) if n == 2 else norm1 - a.max(axis=0)  # ‖g‖₁ − ‖g‖∞
     part = np.argpartition(score, n_boxed - 1)
     box = np.eye(n) * a[:, part[:n_boxed]].sum(axis=1)
-    return np.concatenate([g[:, np.sort(part[n_boxed:])], box], axis=1)
+    return np.concatenate([g[:, part[n_boxed:]], box], axis=1)
 
 
 def _fold_2d(generators: FloatArray) -> FloatArray:
@@ -303,12 +300,18 @@ def _fold_2d(generators: FloatArray) -> FloatArray:
     return np.where(flip, -generators, generators)
 
 
+def _folded_sorted_2d(generators: FloatArray) -> FloatArray:
+    """2-D generators folded to angles in [0, π) and sorted by angle: (2, q)."""
+    g = _fold_2d(generators)
+    return g[:, np.argsort(np.arctan2(g[1], g[0]), kind="stable")]
+
+
 def _sorted_directions_2d(generators: FloatArray) -> FloatArray:
     """Non-zero 2-D generators, folded to [0, π), sorted by angle, parallel ones summed: (2, p)."""
-    g = _fold_2d(generators[:, np.any(generators != 0.0, axis=0)])
+    g = generators[:, np.any(generators != 0.0, axis=0)]
     if g.shape[1] < 2:
-        return g
-    g = g[:, np.argsort(np.arctan2(g[1], g[0]), kind="stable")]
+        return _fold_2d(g)
+    g = _folded_sorted_2d(g)
     norms = np.linalg.norm(g, axis=0)
     cross = g[0, :-1] * g[1, 1:] - g[1, :-1] * g[0, 1:]
     new_direction = np.abs(cross) > _PARALLEL_RTOL * norms[:-1] * norms[1:]
@@ -341,7 +344,7 @@ class SortedSupport2D:
         generators: G, shape (2, q), generators as columns.
     """
 
-    __slots__ = ("_keys", "_p2x", "_p2y")
+    __slots__ = ("_keys", "_p2")
 
     def __init__(self, generators: ArrayLike) -> None:
         g = np.asarray(generators, dtype=np.float64)
@@ -349,36 +352,40 @@ class SortedSupport2D:
             raise ValueError(f"generators must have shape (2, q), got {g.shape}")
         fx = g[0] * np.copysign(1.0, g[1])  # folded: (fx, |g_y|)
         fy = np.abs(g[1])
-        keys = -fx / (np.abs(fx) + fy + _TINY)
+        keys = np.abs(fx)  # then −fx / (|fx| + fy + tiny), in place
+        keys += fy
+        keys += _TINY
+        np.divide(fx, keys, out=keys)
+        np.negative(keys, out=keys)
         order = np.argsort(keys)
         self._keys = keys.take(order)
-        # 2·S_j − S per axis, j = 0..q (S_0 = 0, S_q = S).
-        self._p2x = _twice_prefix_minus_total(fx.take(order))
-        self._p2y = _twice_prefix_minus_total(fy.take(order))
+        # 2·S_j − S per axis, j = 0..q (S_0 = 0, S_q = S): (2, q + 1).
+        self._p2 = np.stack(
+            [_twice_prefix_minus_total(fx.take(order)), _twice_prefix_minus_total(fy.take(order))]
+        )
 
-    def _terms(self, gx: FloatArray, gy: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """For directions d = (gx, gy), coefficients (a, b) with h(d) = a·|gx| + b·gy·sign(gx).
+    def _coefficients(self, directions: FloatArray) -> FloatArray:
+        """(2, m): for directions d = (d_x, d_y) (columns), the row 2·S[idx] − S of each, so that
+        h(d) = (2·S[idx] − S)ᵀ(d·sign(d_x)).
 
         Folding d to d_y ≥ 0 and choosing the prefix (d_x > 0) or suffix (d_x < 0) case, then
         multiplying through by the signs, gives the boundary's pseudo-angle
-        g_y / (g_x + sign(g_x)(|g_y| + tiny)) and h(d) = ±(2·S[idx] − S)ᵀd_folded as above.
+        d_y / (d_x + sign(d_x)(|d_y| + tiny)) and h(d) = ±(2·S[idx] − S)ᵀd_folded.
         """
-        key = gy / (gx + np.copysign(np.abs(gy) + _TINY, gx))
-        idx = self._keys.searchsorted(key)
-        return self._p2x.take(idx), self._p2y.take(idx)
+        dx, dy = directions
+        key = dy / (dx + np.copysign(np.abs(dy) + _TINY, dx))
+        return self._p2.take(self._keys.searchsorted(key), axis=1)
 
     def total(self, directions: FloatArray) -> float:
         """Σ_j h(d_j) over the columns of ``directions`` (2, m) (the per-step term of the
         reachability recursion, in few array operations)."""
-        gx, gy = directions
-        a, b = self._terms(gx, gy)
-        return float(a @ np.abs(gx) + b @ (gy * np.copysign(1.0, gx)))
+        signed = directions * np.copysign(1.0, directions[0])
+        return float(np.vdot(self._coefficients(directions), signed))
 
     def __call__(self, directions: ArrayLike) -> FloatArray | float:
         """h(d) for one direction (2,) (returns a float) or m directions (m, 2) (returns (m,))."""
-        d = np.atleast_2d(np.asarray(directions, dtype=np.float64))
-        a, b = self._terms(d[:, 0], d[:, 1])
-        h = a * np.abs(d[:, 0]) + b * (d[:, 1] * np.copysign(1.0, d[:, 0]))
+        d = np.atleast_2d(np.asarray(directions, dtype=np.float64)).T  # (2, m)
+        h = (self._coefficients(d) * (d * np.copysign(1.0, d[0]))).sum(axis=0)
         return float(h[0]) if np.ndim(directions) == 1 else h
 
 

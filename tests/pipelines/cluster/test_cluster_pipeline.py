@@ -288,7 +288,7 @@ def test_kedro_run_cluster_on_sind(sind_processed, project_copy, run_kedro):
 
 @pytest.mark.slow
 def test_small_demo_clusters_beat_a_random_relabelling(demo_processed):
-    """The cluster pipeline with the paper's settings on the small demo (``demo_processed``) and
+    """The cluster pipeline on the small demo (``demo_processed``) and
     its ground truth (the cluster run through Kedro is the SinD test above)."""
     chunks = demo_processed.chunks
     demo = {
@@ -297,8 +297,9 @@ def test_small_demo_clusters_beat_a_random_relabelling(demo_processed):
         "embeddings": _stand_in_embeddings(chunks),
         "demo_ground_truth_chunks": demo_processed.ground_truth,
     }
-    params = {"params:cluster": PARAMS, **{f"params:cluster.{k}": v for k, v in PARAMS.items()}}
-    catalog = _run(demo, params)  # the paper's settings
+    # ~280 history chunks: min_samples 30 finds no cluster there (the default demo of ~1,500
+    # history chunks gives 12 with the paper's settings); 10 keeps the test small.
+    catalog = _run(demo, _params(min_samples=10))
 
     labels = catalog.load("cluster_labels")
     assert labels["chunk_id"].is_unique and set(labels["chunk_id"]) == set(chunks["chunk_id"])

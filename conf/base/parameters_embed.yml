@@ -1,0 +1,5 @@
+# Embeddings of every chunk with the trained encoder (docs/encoder.md).
+embed:
+  batch_size: 1024
+  device: auto        # auto: CUDA when present, else CPU
+  num_threads: null   # torch CPU threads; null = all cores

@@ -1,0 +1,567 @@
+"""The cluster selectors of the paper: non-encoded (``raw_clusters``) and transformer
+(``transformer_clusters``) behaviour clusters choose the history of data-driven reachability.
+
+For a pedestrian, the query vector of its observed chunk (raw space: the time mean of the six
+features, standardised; transformer space: its embedding) is assigned to the nearest cluster with
+the space's Annoy index and distance threshold (the paper's rule, ``ClusterIndex.assign``); the
+history is the full chunks of that cluster (``n_clusters`` > 1: the k nearest clusters merged,
+ordered by their nearest member). Options: rotation of every chunk to the pedestrian's heading
+(METHOD.md §8), a location filter and a heading filter. A query beyond the threshold returns
+``Selection.none("beyond_threshold")`` and the fallback chain of ``ped_pipeline.selection`` takes it.
+
+Where the spaces come from, per fold of the evaluation (:func:`prepare_space`):
+
+* no cross-validation, cluster stage products given (:class:`ClusterResources`): the cluster
+  pipeline's indexes (fitted on train + validation = the fold's history) and the raw standardiser;
+  the transformer query is the ``embeddings`` row of the observed chunk;
+* cross-validation (or no stage products): the raw standardiser, HDBSCAN and the Annoy index (with
+  the threshold rule of ``cluster.threshold``) are fitted on the fold's history bank; embeddings
+  come from the one trained encoder (reused across folds, reported so) or, with
+  ``cv.retrain_encoder``, from an encoder retrained on the fold's history (``fold_encoder``).
+
+Import this module to register both methods (``selection.evaluate.register_method``); the fitted
+state travels in ``ctx.state`` to the worker processes (fork).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ped_pipeline.clustering import (
+    NOISE,
+    ClusterIndex,
+    Standardiser,
+    build_index,
+    exact_neighbours,
+    fit_hdbscan,
+    leave_one_out_distances,
+    threshold_from_rule,
+)
+from ped_pipeline.reachability import Zonotope
+from ped_pipeline.selection.baseline import passes_through
+from ped_pipeline.selection.evaluate import FoldContext, InstanceInfo, register_method
+from ped_pipeline.selection.fallback import Selection
+from ped_pipeline.selection.history import heading, wrap_angle
+from ped_pipeline.trajectories import FEATURES
+
+logger = logging.getLogger(__name__)
+
+RAW = "raw_clusters"
+TRANSFORMER = "transformer_clusters"
+SPACE_OF = {RAW: "raw", TRANSFORMER: "transformer"}
+ROTATIONS = ("none", "heading")
+RAW_SPACES = ("standardised", "raw_units")
+
+# Fallback reasons of these methods (the chain records them as ``fallback_*:<reason>``).
+BEYOND_THRESHOLD = "beyond_threshold"
+NO_CLUSTERS = "no_clusters"  # HDBSCAN found no cluster (or could not run) on this history
+NO_EMBEDDINGS = "no_embeddings"  # the transformer space has no embeddings (no encoder output)
+NO_VECTOR = "no_vector"  # the observed chunk has no embedding
+FILTERED_OUT = "filtered_out"  # the location / heading filter left no chunk
+NO_DATA = "no_data"  # the chosen clusters hold no full history chunk
+
+# The paper's cluster settings (conf/base/parameters_cluster.yml), used when none are given.
+DEFAULT_CLUSTER_PARAMS: dict[str, Any] = {
+    "seed": 42,
+    "hdbscan": {
+        "min_cluster_size": 5,
+        "min_samples": 30,
+        "metric": "euclidean",
+        "cluster_selection_method": "eom",
+        "copy": True,
+    },
+    "annoy": {"n_trees": 10, "search_k": 1000, "metric": "euclidean", "n_jobs": 1},
+    "k_nearest": 1,
+    "threshold": {"rule": "loo_percentile", "percentile": 99.0, "fixed_value": 3.0},
+}
+
+
+# ---------------------------------------------------------------------------------- settings
+@dataclass(frozen=True)
+class ClusterMethodSettings:
+    """Options of one cluster selector (``evaluation.cluster_methods``; docs/evaluation.md).
+
+    Attributes:
+        n_clusters: the k nearest clusters whose chunks are merged (the paper: 1). A cluster
+            counts only if its nearest member is within the space's distance threshold.
+        rotation: ``none`` (paper) or ``heading``: each chunk rotated about its row 0 by the
+            pedestrian's heading minus the chunk's reference heading (needs ``frame: relative``).
+        location_filter: None, or generators G (2, q): keep only chunks of the pedestrian's
+            intersection whose polyline passes through ⟨p₀, G⟩ (absolute coordinates).
+        heading_tolerance: None, or rad: keep only chunks whose reference heading is within it of
+            the pedestrian's heading (wrapped at ±π; an undefined heading passes).
+        raw_space: ``standardised`` (cluster stage) or ``raw_units`` (the paper: metres, m/s,
+            m/s²); used wherever the raw space is fitted here (cross-validation).
+    """
+
+    n_clusters: int = 1
+    rotation: str = "none"
+    location_filter: tuple[tuple[float, ...], ...] | None = None
+    heading_tolerance: float | None = None
+    raw_space: str = "standardised"
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n_clusters, bool) or int(self.n_clusters) != self.n_clusters:
+            raise ValueError(f"n_clusters must be an integer ≥ 1, got {self.n_clusters!r}")
+        if self.n_clusters < 1:
+            raise ValueError(f"n_clusters must be an integer ≥ 1, got {self.n_clusters!r}")
+        if self.rotation not in ROTATIONS:
+            raise ValueError(f"rotation must be one of {ROTATIONS}, got {self.rotation!r}")
+        if self.raw_space not in RAW_SPACES:
+            raise ValueError(f"raw_space must be one of {RAW_SPACES}, got {self.raw_space!r}")
+        if self.location_filter is not None:
+            g = np.asarray(self.location_filter, dtype=np.float64)
+            if g.ndim != 2 or g.shape[0] != 2:
+                raise ValueError(f"location_filter must be a (2, q) generator matrix, got {g.shape}")
+            object.__setattr__(self, "location_filter", tuple(map(tuple, g.tolist())))
+        if self.heading_tolerance is not None and not self.heading_tolerance > 0:
+            raise ValueError(f"heading_tolerance must be > 0 rad, got {self.heading_tolerance!r}")
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any] | None) -> ClusterMethodSettings:
+        """From a parameters dict; unknown keys are errors naming them."""
+        params = dict(params or {})
+        unknown = set(params) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"unknown cluster method settings: {sorted(unknown)}")
+        return cls(**params)
+
+
+def method_settings(parameters: Mapping[str, Any] | None) -> dict[str, ClusterMethodSettings]:
+    """``evaluation.cluster_methods`` → settings per method: the shared keys, then the method's
+    own overrides (``cluster_methods.overrides.<method>``)."""
+    params = dict(parameters or {})
+    overrides = params.pop("overrides", None) or {}
+    unknown = set(overrides) - set(SPACE_OF)
+    if unknown:
+        raise ValueError(f"cluster_methods.overrides: unknown methods {sorted(unknown)}")
+    return {
+        m: ClusterMethodSettings.from_params({**params, **(overrides.get(m) or {})})
+        for m in SPACE_OF
+    }
+
+
+# ---------------------------------------------------------------------------------- resources
+@dataclass(frozen=True)
+class VectorTable:
+    """Vectors by chunk id: ``ids`` (N,), ``matrix`` (N, d)."""
+
+    ids: pd.Index
+    matrix: np.ndarray
+
+    @classmethod
+    def from_frame(cls, table: pd.DataFrame, name: str = "vectors") -> VectorTable:
+        """chunk_id + float columns (``embeddings``: e0..e127) → table; duplicates are errors."""
+        if "chunk_id" not in table.columns:
+            raise ValueError(f"{name}: no chunk_id column")
+        columns = [
+            c for c in table.columns if c != "chunk_id" and pd.api.types.is_float_dtype(table[c])
+        ]
+        if not columns:
+            raise ValueError(f"{name}: no float vector columns besides chunk_id")
+        ids = pd.Index(table["chunk_id"].astype(str).to_numpy())
+        if ids.has_duplicates:
+            raise ValueError(f"{name}: duplicate chunk ids, e.g. {ids[ids.duplicated()][0]!r}")
+        return cls(ids, table[columns].to_numpy(dtype=np.float64))
+
+    def get(self, chunk_id: str) -> np.ndarray | None:
+        at = self.ids.get_indexer([chunk_id])[0]
+        return None if at < 0 else self.matrix[at]
+
+    def take(self, chunk_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(found mask (M,), vectors of the found ones (m, d))."""
+        at = self.ids.get_indexer(np.asarray(chunk_ids, dtype=object))
+        return at >= 0, self.matrix[at[at >= 0]]
+
+
+@dataclass
+class ClusterResources:
+    """What the cluster selectors need beyond the fold's history bank.
+
+    Attributes:
+        settings: per method (:func:`method_settings`).
+        cluster_params: the ``cluster`` parameters (hdbscan, annoy, threshold, k_nearest, seed),
+            used to fit a space on a fold.
+        embeddings: the encoder's embedding of every chunk (``embeddings``), or None.
+        stage_indexes: ``{"raw" | "transformer": ClusterIndex}`` of the cluster pipeline.
+        raw_standardiser: the cluster pipeline's raw standardiser (``raw_feature_standardiser``).
+        use_stage: use the stage products (only without cross-validation, see
+            :func:`cluster_resources`).
+        test_tracks: the tracks of the test split (a stage index must hold none of them).
+        fold_history: ``{fold: history track ids}`` of the evaluation's plan (for retraining).
+        encoder_training: per-fold retraining data and settings (``fold_encoder``), or None.
+        fold_log: one record per fold and space fitted (clusters, noise, threshold, source).
+    """
+
+    settings: dict[str, ClusterMethodSettings] = field(default_factory=lambda: method_settings(None))
+    cluster_params: Mapping[str, Any] = field(default_factory=lambda: DEFAULT_CLUSTER_PARAMS)
+    embeddings: VectorTable | None = None
+    stage_indexes: dict[str, ClusterIndex] = field(default_factory=dict)
+    raw_standardiser: Standardiser | None = None
+    use_stage: bool = False
+    test_tracks: frozenset = frozenset()
+    fold_history: dict[int, set] = field(default_factory=dict)
+    encoder_training: Any = None  # fold_encoder.EncoderTraining
+    fold_log: list[dict] = field(default_factory=list)
+
+    @property
+    def encoder_mode(self) -> str:
+        """How the transformer space's encoder relates to the folds (reported)."""
+        if self.encoder_training is not None:
+            return "retrained per fold on the fold's history"
+        if self.embeddings is None:
+            return "none (no embeddings)"
+        return "one encoder for all folds (trained once on the train split)"
+
+
+_ACTIVE: list[ClusterResources] = []
+
+
+@contextmanager
+def use_resources(resources: ClusterResources) -> Iterator[ClusterResources]:
+    """Make ``resources`` the ones :func:`prepare_space` reads while the block runs."""
+    _ACTIVE.append(resources)
+    try:
+        yield resources
+    finally:
+        _ACTIVE.pop()
+
+
+def active_resources() -> ClusterResources:
+    """The resources of the innermost :func:`use_resources`, else defaults (raw space fitted on
+    the bank with the paper's cluster settings; no transformer space)."""
+    return _ACTIVE[-1] if _ACTIVE else ClusterResources()
+
+
+def cluster_resources(
+    *,
+    evaluation_params: Mapping[str, Any] | None,
+    cluster_params: Mapping[str, Any] | None,
+    embeddings: pd.DataFrame | None = None,
+    raw_standardiser: Mapping[str, Any] | None = None,
+    raw_index: ClusterIndex | None = None,
+    transformer_index: ClusterIndex | None = None,
+    track_split: pd.DataFrame | None = None,
+    cv_folds: int | None = None,
+    fold_history: Mapping[int, set] | None = None,
+    encoder_training: Any = None,
+) -> ClusterResources:
+    """Resources from the pipeline's datasets and parameters.
+
+    The cluster stage's products are used only when they describe exactly the history of the
+    single fold: no cross-validation, ``cluster.history_splits`` = train + validation and both
+    indexes present; otherwise every space is fitted per fold (logged).
+    """
+    evaluation_params = dict(evaluation_params or {})
+    cluster = {**DEFAULT_CLUSTER_PARAMS, **dict(cluster_params or {})}
+    settings = method_settings(evaluation_params.get("cluster_methods"))
+    history_splits = set(cluster.get("history_splits") or ("train", "validation"))
+    stage = {
+        name: index
+        for name, index in (("raw", raw_index), ("transformer", transformer_index))
+        if index is not None
+    }
+    use_stage = (
+        cv_folds is None
+        and history_splits == {"train", "validation"}
+        and bool(stage)
+        and settings[RAW].raw_space == "standardised"
+    )
+    if cv_folds is None and not use_stage:
+        logger.info("cluster methods: stage indexes not usable here, spaces fitted on the history")
+    test_tracks = (
+        frozenset(track_split.loc[track_split["split"] == "test", "track_id"])
+        if track_split is not None
+        else frozenset()
+    )
+    return ClusterResources(
+        settings=settings,
+        cluster_params=cluster,
+        embeddings=None if embeddings is None else VectorTable.from_frame(embeddings, "embeddings"),
+        stage_indexes=stage,
+        raw_standardiser=None
+        if raw_standardiser is None
+        else Standardiser.from_dict(dict(raw_standardiser)),
+        use_stage=use_stage,
+        test_tracks=test_tracks,
+        fold_history=dict(fold_history or {}),
+        encoder_training=encoder_training,
+    )
+
+
+# ---------------------------------------------------------------------------------- one space
+@dataclass
+class FittedSpace:
+    """A space ready for queries on one fold.
+
+    Attributes:
+        space: ``raw`` or ``transformer``.
+        source: where the clusters come from (``cluster stage`` or ``fitted on the fold``).
+        index: the Annoy index with its threshold (None when unavailable).
+        members: cluster id → positions in the fold's bank (full chunks only).
+        item_vectors: the indexed vectors (n, d) for the exact k-nearest-clusters ordering.
+        standardiser: raw space: how a query is scaled (None: raw units).
+        vectors: transformer space: chunk_id → embedding.
+        reason: why the space cannot answer (then every query falls back with it).
+    """
+
+    space: str
+    source: str
+    index: ClusterIndex | None = None
+    members: dict[int, np.ndarray] = field(default_factory=dict)
+    item_vectors: np.ndarray | None = None
+    standardiser: Standardiser | None = None
+    vectors: VectorTable | None = None
+    reason: str | None = None
+
+    def query(self, info: InstanceInfo) -> np.ndarray | None:
+        """The query vector of the pedestrian's observed chunk (None: no vector)."""
+        if self.space == "raw":
+            mean = np.asarray(info.past, dtype=np.float64)[:, : len(FEATURES)].mean(axis=0)
+            return mean if self.standardiser is None else self.standardiser.transform(mean)
+        return None if self.vectors is None else self.vectors.get(info.chunk_id)
+
+    def record(self, fold: int) -> dict[str, Any]:
+        """A JSON-ready summary of this fold's space (for the log and the report)."""
+        clusters = [] if self.index is None else self.index.clusters
+        return {
+            "fold": fold,
+            "space": self.space,
+            "source": self.source,
+            "reason": self.reason,
+            "n_clusters": int(len(np.unique(clusters))),
+            "indexed_chunks": int(len(clusters)),
+            "usable_member_chunks": int(sum(len(m) for m in self.members.values())),
+            "threshold": None if self.index is None else self.index.threshold,
+        }
+
+
+def _members(index: ClusterIndex, bank_ids: np.ndarray) -> dict[int, np.ndarray]:
+    """Cluster → bank positions of its indexed chunks that are full chunks of the bank."""
+    position = pd.Index(np.asarray(bank_ids, dtype=object)).get_indexer(
+        np.asarray(index.chunk_ids, dtype=object)
+    )
+    keep = position >= 0
+    clusters, positions = np.asarray(index.clusters)[keep], position[keep]
+    return {int(c): np.sort(positions[clusters == c]) for c in np.unique(clusters)}
+
+
+def fit_space_index(
+    chunk_ids: np.ndarray, vectors: np.ndarray, cluster_params: Mapping[str, Any]
+) -> ClusterIndex:
+    """HDBSCAN on ``vectors`` (the history), an Annoy index over the non-noise rows and the
+    space's threshold by ``cluster.threshold`` (as the cluster pipeline does for its history).
+
+    Raises ``ValueError`` when HDBSCAN cannot run (too few chunks for ``min_samples``).
+    """
+    params = {**DEFAULT_CLUSTER_PARAMS, **dict(cluster_params)}
+    annoy, threshold = dict(params["annoy"]), dict(params["threshold"])
+    labels = fit_hdbscan(vectors, params["hdbscan"])
+    index = build_index(
+        chunk_ids,
+        vectors,
+        labels,
+        n_trees=int(annoy["n_trees"]),
+        search_k=int(annoy["search_k"]),
+        metric=annoy.get("metric", "euclidean"),
+        seed=int(params.get("seed", 42)),
+        n_jobs=int(annoy.get("n_jobs", 1)),
+        k_nearest=int(params.get("k_nearest", 1)),
+    )
+    loo = leave_one_out_distances(
+        vectors, labels != NOISE, index.metric, int(annoy.get("block_elements", 1 << 22))
+    )
+    index.threshold, index.threshold_info = threshold_from_rule(
+        threshold["rule"],
+        loo,
+        float(threshold.get("percentile", 99.0)),
+        float(threshold.get("fixed_value", 3.0)),
+    )
+    return index
+
+
+def prepare_space(space: str, ctx: FoldContext, resources: ClusterResources) -> FittedSpace:
+    """The space of one fold: the cluster stage's (no CV) or fitted on the fold's history bank."""
+    bank = ctx.bank
+    raw_units = resources.settings[RAW].raw_space == "raw_units"
+    if resources.use_stage and space in resources.stage_indexes:
+        index = resources.stage_indexes[space]
+        leaked = {str(c).rsplit("#", 1)[0] for c in index.chunk_ids} & resources.test_tracks
+        if leaked:
+            raise ValueError(
+                f"the {space} cluster index holds chunks of {len(leaked)} test tracks "
+                f"(e.g. {sorted(leaked)[0]!r}): it cannot serve this evaluation"
+            )
+        fitted = FittedSpace(space, "cluster stage", index=index, members=_members(index, bank.chunk_id))
+        if space == "raw":
+            fitted.standardiser = resources.raw_standardiser
+            if fitted.standardiser is None:
+                raise ValueError("the raw cluster index needs raw_feature_standardiser")
+        elif resources.embeddings is None:
+            fitted.reason = NO_EMBEDDINGS
+        else:
+            fitted.vectors = resources.embeddings
+        return _finish(fitted)
+
+    source = "fitted on the fold"
+    if space == "raw":
+        means = bank.matched[:, :, : len(FEATURES)].mean(axis=1) if len(bank) else np.zeros((0, 6))
+        standardiser = None if raw_units or len(bank) == 0 else Standardiser.fit(means, FEATURES)
+        vectors = means if standardiser is None else standardiser.transform(means)
+        fitted = FittedSpace(space, source, standardiser=standardiser)
+    else:
+        table = resources.embeddings
+        if resources.encoder_training is not None:
+            from .fold_encoder import fold_embeddings
+
+            table = fold_embeddings(resources.encoder_training, resources.fold_history[ctx.fold])
+            source = "fitted on the fold, encoder retrained on the fold"
+        if table is None:
+            return FittedSpace(space, source, reason=NO_EMBEDDINGS)
+        found, vectors = table.take(bank.chunk_id)
+        if not found.all():
+            raise ValueError(
+                f"embeddings lack {int((~found).sum())} history chunks, "
+                f"e.g. {bank.chunk_id[~found][0]!r}: run the embed pipeline on these chunks"
+            )
+        fitted = FittedSpace(space, source, vectors=table)
+    try:
+        index = fit_space_index(bank.chunk_id, vectors, resources.cluster_params)
+    except ValueError as error:
+        logger.warning("fold %d, %s space: no clusters (%s)", ctx.fold, space, error)
+        fitted.reason = NO_CLUSTERS
+        return fitted
+    fitted.index = index
+    fitted.members = _members(index, bank.chunk_id)
+    return _finish(fitted)
+
+
+def _finish(fitted: FittedSpace) -> FittedSpace:
+    if fitted.index is None or len(fitted.index) == 0:
+        fitted.reason = fitted.reason or NO_CLUSTERS
+        return fitted
+    fitted.item_vectors = fitted.index.item_vectors()
+    return fitted
+
+
+def nearest_clusters(fitted: FittedSpace, vector: np.ndarray, n_clusters: int) -> list[int]:
+    """The clusters a query gets: the index's rule (single nearest chunk, or its k-nearest vote)
+    and threshold for the first; then, for ``n_clusters`` > 1, the next clusters by the exact
+    distance of their nearest member, each within the threshold. Empty: beyond the threshold."""
+    index = fitted.index
+    assignment = index.assign(np.asarray(vector, dtype=np.float64)[None, :])
+    if not assignment.accepted[0]:
+        return []
+    chosen = [int(assignment.cluster[0])]
+    if n_clusters == 1:
+        return chosen
+    items, dist = exact_neighbours(
+        vector[None, :], fitted.item_vectors, len(index), index.metric
+    )
+    items, dist = items[0], dist[0]
+    ok = items >= 0
+    clusters = np.asarray(index.clusters)[items[ok]]
+    dist = dist[ok]
+    _, first = np.unique(clusters, return_index=True)  # nearest member of each cluster
+    order = first[np.argsort(dist[first], kind="stable")]
+    for at in order:
+        c = int(clusters[at])
+        if len(chosen) >= n_clusters:
+            break
+        if c in chosen or (index.threshold is not None and dist[at] > index.threshold):
+            continue
+        chosen.append(c)
+    return chosen
+
+
+# ---------------------------------------------------------------------------------- the method
+@dataclass
+class MethodState:
+    """Per fold: the method's settings, its fitted space and each bank chunk's reference heading
+    (the heading where its history begins: start of the chunk for ``matched``, its end — the
+    place it was matched by — for ``continuation``)."""
+
+    settings: ClusterMethodSettings
+    space: FittedSpace
+    reference_heading: np.ndarray
+
+
+def _prepare(method: str):
+    def prepare(ctx: FoldContext) -> MethodState:
+        resources = active_resources()
+        settings = resources.settings[method]
+        if settings.rotation == "heading" and ctx.options.frame != "relative":
+            raise ValueError(f"{method}: rotation 'heading' needs options.frame 'relative'")
+        if settings.raw_space == "raw_units" and resources.use_stage:
+            resources = replace(resources, use_stage=False)
+        fitted = prepare_space(SPACE_OF[method], ctx, resources)
+        record = {"method": method, **fitted.record(ctx.fold)}
+        resources.fold_log.append(record)
+        logger.info(
+            "%s, fold %d: %s, %d clusters over %d usable chunks, threshold %s%s",
+            method,
+            ctx.fold,
+            record["source"],
+            record["n_clusters"],
+            record["usable_member_chunks"],
+            record["threshold"],
+            f" ({fitted.reason})" if fitted.reason else "",
+        )
+        at = "end" if ctx.settings.history == "continuation" else "start"
+        reference = heading(ctx.bank.matched, at=at) if len(ctx.bank) else np.zeros(0)
+        return MethodState(settings, fitted, reference)
+
+    return prepare
+
+
+def select_cluster(method: str, info: InstanceInfo, ctx: FoldContext) -> Selection:
+    """The chunks of the nearest cluster(s) of the pedestrian, filtered and rotated as set."""
+    state: MethodState = ctx.state[method]
+    fitted, settings = state.space, state.settings
+    if fitted.reason is not None:
+        return Selection.none(fitted.reason)
+    vector = fitted.query(info)
+    if vector is None:
+        return Selection.none(NO_VECTOR)
+    clusters = nearest_clusters(fitted, vector, settings.n_clusters)
+    if not clusters:
+        return Selection.none(BEYOND_THRESHOLD)
+    index = np.concatenate([fitted.members.get(c, np.zeros(0, np.int64)) for c in clusters])
+    index = np.unique(index.astype(np.int64))
+    if len(index) == 0:
+        return Selection.none(NO_DATA)
+    bank = ctx.bank
+    if settings.location_filter is not None:
+        own = index[bank.intersection[index] == info.intersection]
+        zone = Zonotope(info.p0, np.asarray(settings.location_filter, dtype=np.float64))
+        index = own[passes_through(bank.lines[own], bank.bounds[own], zone)]
+    reference = state.reference_heading[index]
+    if settings.heading_tolerance is not None and np.isfinite(info.heading):
+        gap = np.abs(wrap_angle(reference - info.heading))
+        keep = ~np.isfinite(reference) | (gap <= settings.heading_tolerance)
+        index, reference = index[keep], reference[keep]
+    if len(index) == 0:
+        return Selection.none(FILTERED_OUT)
+    rotation = None
+    if settings.rotation == "heading":
+        rotation = wrap_angle(info.heading - reference)  # NaN (no heading): chunk left as it is
+    return Selection(index=index, rotation=rotation)
+
+
+def select_raw_clusters(info: InstanceInfo, ctx: FoldContext) -> Selection:
+    return select_cluster(RAW, info, ctx)
+
+
+def select_transformer_clusters(info: InstanceInfo, ctx: FoldContext) -> Selection:
+    return select_cluster(TRANSFORMER, info, ctx)
+
+
+register_method(RAW, select_raw_clusters, _prepare(RAW))
+register_method(TRANSFORMER, select_transformer_clusters, _prepare(TRANSFORMER))
