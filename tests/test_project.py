@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -37,8 +38,8 @@ def test_every_persisted_dataset_sits_on_a_layer(catalog_config):
         layer = entry.get("metadata", {}).get("kedro-viz", {}).get("layer")
         assert layer in LAYERS, f"{name} has no kedro-viz layer"
         path = entry.get("filepath") or entry.get("path") or entry.get("dataset", {}).get("filepath", "")
-        if path and "runtime_params" not in path:
-            assert "${globals:data_root}/0" in path, f"{name} is not below a layer folder: {path}"
+        if path:  # resolved with the base data root
+            assert re.match(r"data/0[1-8]_[a-z_]+/", path + "/"), f"{name} is not below a layer folder: {path}"
 
 
 def test_architecture_doc_names_every_dataset_and_pipeline(catalog_config):

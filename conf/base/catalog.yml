@@ -303,3 +303,117 @@ embeddings:  # chunk_id + e0..e{d_model-1}, one row per chunk
   metadata:
     kedro-viz:
       layer: model_output
+
+# ---------------------------------------------------------------- evaluation
+cluster_method_inputs:  # embeddings, indexes, standardiser, parameters: one bundle (Annoy: no copy)
+  type: MemoryDataset
+  copy_mode: assign
+  metadata:
+    kedro-viz:
+      layer: models
+
+table_i:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: pandas.CSVDataset
+    filepath: ${globals:data_root}/08_reporting/table_i.csv
+    save_args:
+      index: false
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+table_i_markdown:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: text.TextDataset
+    filepath: ${globals:data_root}/08_reporting/table_i.md
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+evaluation_summary:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: json.JSONDataset
+    filepath: ${globals:data_root}/08_reporting/evaluation_summary.json
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+evaluation_metrics:  # evaluation_metrics.<method>.inclusion_4.8s, .mean_final_area, .conditioned_mean_final_area ...
+  type: kedro_mlflow.io.metrics.MlflowMetricsHistoryDataset
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+inclusion_horizon_figure:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: matplotlib.MatplotlibDataset
+    filepath: ${globals:data_root}/08_reporting/inclusion_vs_horizon.png
+    save_args:
+      dpi: 120
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+inclusion_area_figure:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: matplotlib.MatplotlibDataset
+    filepath: ${globals:data_root}/08_reporting/inclusion_vs_area.png
+    save_args:
+      dpi: 120
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+table_i_scenarios_figure:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: matplotlib.MatplotlibDataset
+    filepath: ${globals:data_root}/08_reporting/table_i_scenarios.png
+    save_args:
+      dpi: 110
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+scenario_reachable_sets:  # every instance of the Tianjin scenario tracks × method (reachable_sets columns)
+  type: pandas.ParquetDataset
+  filepath: ${globals:data_root}/07_model_output/scenario_reachable_sets.parquet
+  metadata:
+    kedro-viz:
+      layer: model_output
+
+tianjin_scenarios:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: pandas.CSVDataset
+    filepath: ${globals:data_root}/08_reporting/tianjin_scenarios.csv
+    save_args:
+      index: false
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+tianjin_scenarios_markdown:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: text.TextDataset
+    filepath: ${globals:data_root}/08_reporting/tianjin_scenarios.md
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+tianjin_scenarios_figure:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: matplotlib.MatplotlibDataset
+    filepath: ${globals:data_root}/08_reporting/tianjin_scenarios.png
+    save_args:
+      dpi: 110
+  metadata:
+    kedro-viz:
+      layer: reporting

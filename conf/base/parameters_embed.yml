@@ -1,5 +1,5 @@
 # Embeddings of every chunk with the trained encoder (docs/encoder.md).
 embed:
-  batch_size: 1024
+  batch_size: 256
   device: auto        # auto: CUDA when present, else CPU
   num_threads: null   # torch CPU threads; null = all cores

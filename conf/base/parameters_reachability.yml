@@ -1,7 +1,7 @@
 # Reachable sets of the methods that need no learning: baseline, labeling oracle, physics bound
-# (docs/selection.md). The evaluation engineer adds the cluster methods to `methods`.
+# (docs/selection.md), and the cluster methods of [evaluation] (docs/evaluation.md).
 reachability:
-  methods: [baseline, labeling, physics]   # registered selectors (+ all_history) and physics
+  methods: [baseline, labeling, raw_clusters, transformer_clusters, physics]   # registered selectors (+ all_history) and physics
   history: continuation   # continuation: the 50 rows after the matched chunk's end; matched: the paper
   steps: 48               # R_1..R_48 = 4.8 s ahead of p0
   intersections: null     # evaluate only these intersections' tracks (null: all)

@@ -43,8 +43,16 @@ def test_shapes_of_reconstruction_encoding_and_embedding():
     assert model(values, padding, mask).shape == (8, 50, 6)
     assert model.encode(values, padding).shape == (8, 50, 16)
     assert model.embed(values, padding).shape == (8, 16)
-    fixed = TrajectoryEncoder(EncoderConfig(d_model=16, n_heads=2, n_layers=1, d_ff=32,
-                                            positional_encoding="fixed", mask_channel=False))
+    fixed = TrajectoryEncoder(
+        EncoderConfig(
+            d_model=16,
+            n_heads=2,
+            n_layers=1,
+            d_ff=32,
+            positional_encoding="fixed",
+            mask_channel=False,
+        )
+    )
     assert fixed(values, padding, mask).shape == (8, 50, 6)
     assert "pos_enc.pe" not in fixed.state_dict()  # sinusoids are rebuilt, not stored
 

@@ -10,7 +10,9 @@ from ped_pipeline.encoder import Normaliser, fit_normaliser
 
 def chunks(seed: int = 0):
     rng = np.random.default_rng(seed)
-    values = rng.normal(loc=[10, -5, 1, 0, 0, 0], scale=[3, 2, 0.5, 0.5, 0.1, 0.1], size=(40, 50, 6))
+    values = rng.normal(
+        loc=[10, -5, 1, 0, 0, 0], scale=[3, 2, 0.5, 0.5, 0.1, 0.1], size=(40, 50, 6)
+    )
     padding = np.zeros((40, 50), dtype=bool)
     padding[::2, 30:] = True
     values[padding] = 0.0

@@ -36,7 +36,9 @@ def test_versioned_saves_keep_every_version(tmp_path):
     TorchModelDataset(filepath=path, version=Version(None, "2026-01-01T00.00.00.000Z")).save(first)
     TorchModelDataset(filepath=path, version=Version(None, "2026-01-02T00.00.00.000Z")).save(second)
     latest = TorchModelDataset(filepath=path, version=Version(None, None)).load()
-    older = TorchModelDataset(filepath=path, version=Version("2026-01-01T00.00.00.000Z", None)).load()
+    older = TorchModelDataset(
+        filepath=path, version=Version("2026-01-01T00.00.00.000Z", None)
+    ).load()
     torch.testing.assert_close(outputs(latest), outputs(second))
     torch.testing.assert_close(outputs(older), outputs(first))
     assert TorchModelDataset(filepath=path, version=Version(None, None)).exists()
@@ -47,18 +49,27 @@ def test_a_model_saved_with_other_sizes_is_a_clear_error(tmp_path):
     data = checkpoint(TrajectoryEncoder(SMALL))
     data["config"]["d_model"] = 32  # the file claims other sizes than its weights have
     torch.save(data, path)
-    with pytest.raises(DatasetError, match=r"model\.pt.*mismatching sizes.*project_inp\.weight: "
-                                           r"file \(16, 12\), model \(32, 12\)"):
+    with pytest.raises(
+        DatasetError,
+        match=r"model\.pt.*mismatching sizes.*project_inp\.weight: "
+        r"file \(16, 12\), model \(32, 12\)",
+    ):
         TorchModelDataset(filepath=str(path)).load()
 
 
 def test_expected_sizes_are_checked(tmp_path):
     path = str(tmp_path / "model.pt")
     TorchModelDataset(filepath=path).save(TrajectoryEncoder(SMALL))
-    with pytest.raises(DatasetError, match=r"model\.pt: the model was saved with other sizes "
-                                           r"\(d_model: file 16, expected 128\)"):
+    with pytest.raises(
+        DatasetError,
+        match=r"model\.pt: the model was saved with other sizes "
+        r"\(d_model: file 16, expected 128\)",
+    ):
         TorchModelDataset(filepath=path, expected_config={"d_model": 128}).load()
-    assert TorchModelDataset(filepath=path, expected_config={"d_model": 16}).load().config.d_model == 16
+    assert (
+        TorchModelDataset(filepath=path, expected_config={"d_model": 16}).load().config.d_model
+        == 16
+    )
 
 
 def test_missing_or_unexpected_keys_are_named(tmp_path):
@@ -67,8 +78,11 @@ def test_missing_or_unexpected_keys_are_named(tmp_path):
     del data["state_dict"]["output_layer.bias"]
     data["state_dict"]["extra.weight"] = torch.zeros(1)
     torch.save(data, path)
-    with pytest.raises(DatasetError, match=r"missing keys \['output_layer\.bias'\].*unexpected keys "
-                                           r"\['extra\.weight'\]"):
+    with pytest.raises(
+        DatasetError,
+        match=r"missing keys \['output_layer\.bias'\].*unexpected keys "
+        r"\['extra\.weight'\]",
+    ):
         TorchModelDataset(filepath=str(path)).load()
     torch.save({"state_dict": {}}, path)
     with pytest.raises(DatasetError, match="expected a dict with 'config' and 'state_dict'"):

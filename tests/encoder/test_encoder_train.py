@@ -46,17 +46,36 @@ def sind_chunks(sind_root):
     which = split.set_index("track_id")["split"].reindex(track_of).to_numpy()
     train, val = which == "train", which == "validation"
     norm = fit_normaliser(values[train], padding[train])
-    return (norm.transform(values[train], padding[train]), padding[train],
-            norm.transform(values[val], padding[val]), padding[val])
+    return (
+        norm.transform(values[train], padding[train]),
+        padding[train],
+        norm.transform(values[val], padding[val]),
+        padding[val],
+    )
 
 
-def run(data, config: TrainConfig = FAST, model: EncoderConfig = TINY,
-        masking: MaskingConfig | None = None):
+def run(
+    data,
+    config: TrainConfig = FAST,
+    model: EncoderConfig = TINY,
+    masking: MaskingConfig | None = None,
+):
     masking = masking or MaskingConfig()
     x_train, p_train, x_val, p_val = data
     schedule = hardening_schedule(config.max_epochs, masking)
     masks = validation_masks(p_val, 6, schedule, masking, seed=config.seed)
-    return train_encoder(model, masking, config, schedule, x_train, p_train, x_val, p_val, masks), masks
+    result = train_encoder(
+        model,
+        masking,
+        config,
+        schedule,
+        train_values=x_train,
+        train_padding=p_train,
+        val_values=x_val,
+        val_padding=p_val,
+        val_masks=masks,
+    )
+    return result, masks
 
 
 def test_same_seed_gives_identical_losses_weights_and_embeddings(sind_chunks):
@@ -67,8 +86,10 @@ def test_same_seed_gives_identical_losses_weights_and_embeddings(sind_chunks):
     for key, value in first.model.state_dict().items():
         assert torch.equal(value, second.model.state_dict()[key]), key
     x_val, p_val = sind_chunks[2], sind_chunks[3]
-    np.testing.assert_array_equal(embed_chunks(first.model, x_val, p_val, num_threads=1),
-                                  embed_chunks(second.model, x_val, p_val, num_threads=1))
+    np.testing.assert_array_equal(
+        embed_chunks(first.model, x_val, p_val, num_threads=1),
+        embed_chunks(second.model, x_val, p_val, num_threads=1),
+    )
     other, _ = run(sind_chunks, replace(FAST, seed=FAST.seed + 1))
     assert [h["train_loss"] for h in other.history] != [h["train_loss"] for h in first.history]
     assert not torch.are_deterministic_algorithms_enabled()  # restored after training
@@ -77,7 +98,9 @@ def test_same_seed_gives_identical_losses_weights_and_embeddings(sind_chunks):
 def test_history_and_progress_bar(sind_chunks, capsys):
     result, _ = run(sind_chunks, replace(FAST, progress=True))
     assert [h["epoch"] for h in result.history] == [0, 1]
-    assert {"train_loss", "validation_loss", "ratio", "mean_length", "seconds"} <= set(result.history[0])
+    assert {"train_loss", "validation_loss", "ratio", "mean_length", "seconds"} <= set(
+        result.history[0]
+    )
     assert result.model.training is False
     err = capsys.readouterr().err
     assert "train encoder" in err and "train=" in err and "val=" in err
@@ -90,7 +113,15 @@ def test_early_stopping_keeps_the_best_model(sind_chunks):
     assert result.stopped_early and len(result.history) == 3 and result.best_epoch == 0
     x_val, p_val = (torch.from_numpy(a) for a in sind_chunks[2:])
     autocast = {"device_type": "cpu", "dtype": torch.bfloat16, "enabled": False}
-    kept = evaluate(result.model, x_val, p_val, torch.from_numpy(masks[0]), "all", 64, autocast)
+    kept = evaluate(
+        result.model,
+        x_val,
+        p_val,
+        torch.from_numpy(masks[0]),
+        loss="all",
+        batch_size=64,
+        autocast=autocast,
+    )
     assert kept == pytest.approx(result.history[0]["validation_loss"], rel=1e-6)
     assert result.best_validation_loss == result.history[0]["validation_loss"]
 
@@ -105,9 +136,21 @@ def test_bad_inputs_are_clear_errors(sind_chunks):
     schedule = hardening_schedule(2, masking)
     wrong_masks = np.zeros((1, len(x_val) + 1, 50, 6), dtype=bool)
     with pytest.raises(ValueError, match="validation masks"):
-        train_encoder(TINY, masking, FAST, schedule, x_train, p_train, x_val, p_val, wrong_masks)
+        train_encoder(
+            TINY,
+            masking,
+            FAST,
+            schedule,
+            train_values=x_train,
+            train_padding=p_train,
+            val_values=x_val,
+            val_padding=p_val,
+            val_masks=wrong_masks,
+        )
     with pytest.raises(ValueError, match="loss"):
         TrainConfig(loss="huber")
+    with pytest.raises(ValueError, match=r"unknown train setting\(s\) \['learning_rat'\]"):
+        TrainConfig.from_dict({"learning_rat": 0.1, "model": {}})
 
 
 def test_loss_counts_all_real_values_or_hidden_ones():
@@ -135,8 +178,17 @@ def gait_chunks(n: int, rng: np.random.Generator, length: int = 50) -> np.ndarra
     travelled = speed * t - amp / w * (np.cos(w * t + phase) - np.cos(phase))
     c, s = np.cos(heading), np.sin(heading)
     start = rng.uniform(-20, 20, (n, 2))
-    return np.stack([start[:, :1] + c * travelled, start[:, 1:] + s * travelled,
-                     c * along, s * along, c * accel, s * accel], axis=-1)
+    return np.stack(
+        [
+            start[:, :1] + c * travelled,
+            start[:, 1:] + s * travelled,
+            c * along,
+            s * along,
+            c * accel,
+            s * accel,
+        ],
+        axis=-1,
+    )
 
 
 def test_learning_check_model_beats_linear_interpolation():
@@ -147,8 +199,15 @@ def test_learning_check_model_beats_linear_interpolation():
     norm = fit_normaliser(train, p_train, "standard", "chunk_start")
     data = (norm.transform(train, p_train), p_train, norm.transform(val, p_val), p_val)
     masking = MaskingConfig(ratio=0.15, mode="separate", harden=False)
-    config = TrainConfig(max_epochs=12, batch_size=32, learning_rate=2e-3, l2_output=0.0,
-                         loss="masked", num_threads=1, progress=False)
+    config = TrainConfig(
+        max_epochs=12,
+        batch_size=32,
+        learning_rate=2e-3,
+        l2_output=0.0,
+        loss="masked",
+        num_threads=1,
+        progress=False,
+    )
     model = EncoderConfig(d_model=32, n_heads=4, n_layers=3, d_ff=64, dropout=0.0)
     result, masks = run(data, config, model, masking)
     prediction = reconstruct(result.model, data[2], p_val, masks[0], num_threads=1)

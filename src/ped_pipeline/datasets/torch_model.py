@@ -30,21 +30,30 @@ from ped_pipeline.encoder.model import SIZE_FIELDS, EncoderConfig, TrajectoryEnc
 
 def checkpoint(model: TrajectoryEncoder) -> dict:
     """The plain ``{"config", "state_dict"}`` dictionary that is saved."""
-    return {"config": model.config.to_dict(),
-            "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}}
+    return {
+        "config": model.config.to_dict(),
+        "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+    }
 
 
-def model_from_checkpoint(data: dict, source: str, expected_config: dict | None = None) -> TrajectoryEncoder:
+def model_from_checkpoint(
+    data: dict, source: str, expected_config: dict | None = None
+) -> TrajectoryEncoder:
     """Rebuild the model from a checkpoint; ``source`` names the file in every error."""
     if not isinstance(data, dict) or set(data) != {"config", "state_dict"}:
         keys = sorted(data) if isinstance(data, dict) else type(data).__name__
         raise DatasetError(f"{source}: expected a dict with 'config' and 'state_dict', got {keys}")
     stored = data["config"]
     if expected_config:
-        differing = {k: (stored.get(k), v) for k, v in expected_config.items()
-                     if k in SIZE_FIELDS and stored.get(k) != v}
+        differing = {
+            k: (stored.get(k), v)
+            for k, v in expected_config.items()
+            if k in SIZE_FIELDS and stored.get(k) != v
+        }
         if differing:
-            detail = ", ".join(f"{k}: file {a!r}, expected {b!r}" for k, (a, b) in differing.items())
+            detail = ", ".join(
+                f"{k}: file {a!r}, expected {b!r}" for k, (a, b) in differing.items()
+            )
             raise DatasetError(f"{source}: the model was saved with other sizes ({detail})")
     try:
         model = TrajectoryEncoder(EncoderConfig.from_dict(stored))
@@ -54,14 +63,21 @@ def model_from_checkpoint(data: dict, source: str, expected_config: dict | None 
     given = data["state_dict"]
     missing = sorted(set(wanted) - set(given))
     unexpected = sorted(set(given) - set(wanted))
-    shapes = [f"{k}: file {tuple(given[k].shape)}, model {tuple(wanted[k].shape)}"
-              for k in wanted if k in given and tuple(given[k].shape) != tuple(wanted[k].shape)]
+    shapes = [
+        f"{k}: file {tuple(given[k].shape)}, model {tuple(wanted[k].shape)}"
+        for k in wanted
+        if k in given and tuple(given[k].shape) != tuple(wanted[k].shape)
+    ]
     if missing or unexpected or shapes:
-        parts = ([f"missing keys {missing}"] if missing else []) + \
-                ([f"unexpected keys {unexpected}"] if unexpected else []) + \
-                ([f"mismatching sizes: {'; '.join(shapes)}"] if shapes else [])
-        raise DatasetError(f"{source}: weights do not match the stored model config "
-                           f"{ {k: stored.get(k) for k in SIZE_FIELDS} } ({'; '.join(parts)})")
+        parts = (
+            ([f"missing keys {missing}"] if missing else [])
+            + ([f"unexpected keys {unexpected}"] if unexpected else [])
+            + ([f"mismatching sizes: {'; '.join(shapes)}"] if shapes else [])
+        )
+        raise DatasetError(
+            f"{source}: weights do not match the stored model config "
+            f"{ {k: stored.get(k) for k in SIZE_FIELDS} } ({'; '.join(parts)})"
+        )
     model.load_state_dict(given, strict=True)
     return model.eval()
 
@@ -77,9 +93,16 @@ class TorchModelDataset(AbstractVersionedDataset[TrajectoryEncoder, TrajectoryEn
           versioned: true
     """
 
-    def __init__(self, *, filepath: str, expected_config: dict | None = None,
-                 version: Version | None = None, credentials: dict[str, Any] | None = None,
-                 fs_args: dict[str, Any] | None = None, metadata: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        filepath: str,
+        expected_config: dict | None = None,
+        version: Version | None = None,
+        credentials: dict[str, Any] | None = None,
+        fs_args: dict[str, Any] | None = None,
+        metadata: dict[str, Any] | None = None,
+    ) -> None:
         protocol, path = get_protocol_and_path(filepath, version)
         self._protocol = protocol
         fs_args = deepcopy(fs_args) or {}
@@ -88,8 +111,12 @@ class TorchModelDataset(AbstractVersionedDataset[TrajectoryEncoder, TrajectoryEn
         self._fs = fsspec.filesystem(protocol, **(deepcopy(credentials) or {}), **fs_args)
         self._expected_config = dict(expected_config or {})
         self.metadata = metadata
-        super().__init__(filepath=PurePosixPath(path), version=version,
-                         exists_function=self._fs.exists, glob_function=self._fs.glob)
+        super().__init__(
+            filepath=PurePosixPath(path),
+            version=version,
+            exists_function=self._fs.exists,
+            glob_function=self._fs.glob,
+        )
 
     def load(self) -> TrajectoryEncoder:
         path = get_filepath_str(self._get_load_path(), self._protocol)
@@ -99,7 +126,9 @@ class TorchModelDataset(AbstractVersionedDataset[TrajectoryEncoder, TrajectoryEn
 
     def save(self, data: TrajectoryEncoder) -> None:
         if not isinstance(data, TrajectoryEncoder):
-            raise DatasetError(f"TorchModelDataset saves a TrajectoryEncoder, got {type(data).__name__}")
+            raise DatasetError(
+                f"TorchModelDataset saves a TrajectoryEncoder, got {type(data).__name__}"
+            )
         path = get_filepath_str(self._get_save_path(), self._protocol)
         buffer = io.BytesIO()
         torch.save(checkpoint(data), buffer)
@@ -119,5 +148,9 @@ class TorchModelDataset(AbstractVersionedDataset[TrajectoryEncoder, TrajectoryEn
         self._fs.invalidate_cache(get_filepath_str(self._filepath, self._protocol))
 
     def _describe(self) -> dict[str, Any]:
-        return {"filepath": self._filepath, "protocol": self._protocol, "version": self._version,
-                "expected_config": self._expected_config}
+        return {
+            "filepath": self._filepath,
+            "protocol": self._protocol,
+            "version": self._version,
+            "expected_config": self._expected_config,
+        }

@@ -17,7 +17,19 @@ from ped_pipeline.encoder.normalisation import Normaliser, fit_normaliser
 from ped_pipeline.encoder.train import TrainConfig, TrainResult, train_encoder
 
 __all__ = [
-    "SIZE_FIELDS", "EncoderConfig", "MaskedBatchNorm1d", "Normaliser", "TrainConfig", "TrainResult",
-    "TrajectoryEncoder", "chunk_mean_fill", "embed_chunks", "fit_normaliser", "interpolation_fill",
-    "learning_check", "masked_mse", "reconstruct", "train_encoder",
+    "SIZE_FIELDS",
+    "EncoderConfig",
+    "MaskedBatchNorm1d",
+    "Normaliser",
+    "TrainConfig",
+    "TrainResult",
+    "TrajectoryEncoder",
+    "chunk_mean_fill",
+    "embed_chunks",
+    "fit_normaliser",
+    "interpolation_fill",
+    "learning_check",
+    "masked_mse",
+    "reconstruct",
+    "train_encoder",
 ]

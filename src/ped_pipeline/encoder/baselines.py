@@ -24,14 +24,19 @@ def interpolation_fill(values: np.ndarray, padding: np.ndarray, mask: np.ndarray
     step = np.arange(length)[None, :, None]  # (1, L, 1)
     # index of the last shown step at or before t, and of the first shown step at or after t
     before = np.maximum.accumulate(np.where(shown, step, -1), axis=1)
-    after = np.flip(np.minimum.accumulate(np.flip(np.where(shown, step, length), axis=1), axis=1), axis=1)
+    after = np.flip(
+        np.minimum.accumulate(np.flip(np.where(shown, step, length), axis=1), axis=1), axis=1
+    )
     has_before, has_after = before >= 0, after < length
     v_before = np.take_along_axis(values, np.clip(before, 0, length - 1), axis=1)
     v_after = np.take_along_axis(values, np.clip(after, 0, length - 1), axis=1)
     both = has_before & has_after
     weight = np.where(both, (step - before) / np.maximum(after - before, 1), 0.0)
-    filled = np.where(both, v_before + weight * (v_after - v_before),
-                      np.where(has_before, v_before, np.where(has_after, v_after, 0.0)))
+    filled = np.where(
+        both,
+        v_before + weight * (v_after - v_before),
+        np.where(has_before, v_before, np.where(has_after, v_after, 0.0)),
+    )
     return np.where(mask, filled, values)
 
 
@@ -40,12 +45,15 @@ def chunk_mean_fill(values: np.ndarray, padding: np.ndarray, mask: np.ndarray) -
     values = np.asarray(values, dtype=np.float64)
     shown = _shown(mask, padding)
     count = shown.sum(axis=1, keepdims=True)  # (N, 1, F)
-    mean = np.where(count > 0, (values * shown).sum(axis=1, keepdims=True) / np.maximum(count, 1), 0.0)
+    mean = np.where(
+        count > 0, (values * shown).sum(axis=1, keepdims=True) / np.maximum(count, 1), 0.0
+    )
     return np.where(mask, mean, values)
 
 
-def masked_mse(prediction: np.ndarray, target: np.ndarray, mask: np.ndarray,
-               padding: np.ndarray) -> tuple[float, list[float]]:
+def masked_mse(
+    prediction: np.ndarray, target: np.ndarray, mask: np.ndarray, padding: np.ndarray
+) -> tuple[float, list[float]]:
     """Mean squared error over hidden real values: overall and per feature (NaN if none hidden)."""
     hidden = mask & ~padding[:, :, None]
     error = np.where(hidden, (np.asarray(prediction, dtype=np.float64) - target) ** 2, 0.0)
@@ -55,8 +63,13 @@ def masked_mse(prediction: np.ndarray, target: np.ndarray, mask: np.ndarray,
     return overall, [float(v) for v in per_feature]
 
 
-def learning_check(prediction: np.ndarray, values: np.ndarray, padding: np.ndarray, mask: np.ndarray,
-                   features: tuple[str, ...] | None = None) -> dict:
+def learning_check(
+    prediction: np.ndarray,
+    values: np.ndarray,
+    padding: np.ndarray,
+    mask: np.ndarray,
+    features: tuple[str, ...] | None = None,
+) -> dict:
     """Masked-value MSE of the model, of linear interpolation and of the chunk mean, on the same
     hidden values (overall and per feature), and whether the model beats each baseline."""
     features = features or tuple(f"f{i}" for i in range(values.shape[-1]))
@@ -65,7 +78,10 @@ def learning_check(prediction: np.ndarray, values: np.ndarray, padding: np.ndarr
         "interpolation": interpolation_fill(values, padding, mask),
         "chunk_mean": chunk_mean_fill(values, padding, mask),
     }
-    report: dict = {"hidden_values": int((mask & ~padding[:, :, None]).sum()), "chunks": int(len(values))}
+    report: dict = {
+        "hidden_values": int((mask & ~padding[:, :, None]).sum()),
+        "chunks": int(len(values)),
+    }
     for name, fill in fills.items():
         overall, per_feature = masked_mse(fill, values, mask, padding)
         report[f"{name}_mse"] = overall

@@ -14,8 +14,15 @@ from ped_pipeline.encoder.model import TrajectoryEncoder
 from ped_pipeline.encoder.train import resolve_device, torch_settings
 
 
-def _batches(model: TrajectoryEncoder, arrays: list[np.ndarray], batch_size: int, device: str,
-             num_threads: int | None, compute) -> np.ndarray:
+def _batches(
+    model: TrajectoryEncoder,
+    arrays: list[np.ndarray],
+    compute,
+    *,
+    batch_size: int,
+    device: str,
+    num_threads: int | None,
+) -> np.ndarray:
     if batch_size < 1:
         raise ValueError(f"batch_size={batch_size} must be >= 1")
     target = resolve_device(device)
@@ -24,8 +31,10 @@ def _batches(model: TrajectoryEncoder, arrays: list[np.ndarray], batch_size: int
     with torch_settings(num_threads, True, target), torch.no_grad():
         model = model.to(target).eval()
         for start in range(0, n, batch_size):
-            tensors = [torch.from_numpy(np.ascontiguousarray(a[start:start + batch_size])).to(target)
-                       for a in arrays]
+            tensors = [
+                torch.from_numpy(np.array(a[start : start + batch_size])).to(target)  # a copy
+                for a in arrays
+            ]
             outputs.append(compute(model, *tensors).float().cpu().numpy())
         model.cpu()
     return np.concatenate(outputs) if outputs else np.zeros((0,), dtype=np.float32)
@@ -34,16 +43,25 @@ def _batches(model: TrajectoryEncoder, arrays: list[np.ndarray], batch_size: int
 def _check(model: TrajectoryEncoder, values: np.ndarray, padding: np.ndarray) -> None:
     config = model.config
     if values.ndim != 3 or values.shape[1:] != (config.max_len, config.n_features):
-        raise ValueError(f"chunks have shape {values.shape[1:]} (steps, features); the model expects "
-                         f"({config.max_len}, {config.n_features})")
+        raise ValueError(
+            f"chunks have shape {values.shape[1:]} (steps, features); the model expects "
+            f"({config.max_len}, {config.n_features})"
+        )
     if padding.shape != values.shape[:2]:
         raise ValueError(f"padding shape {padding.shape} does not match values {values.shape}")
     if len(padding) and padding.all(axis=1).any():
         raise ValueError("a chunk has no real step: it cannot be embedded")
 
 
-def embed_chunks(model: TrajectoryEncoder, values: np.ndarray, padding: np.ndarray,
-                 batch_size: int = 1024, device: str = "cpu", num_threads: int | None = None) -> np.ndarray:
+def embed_chunks(
+    model: TrajectoryEncoder,
+    values: np.ndarray,
+    padding: np.ndarray,
+    *,
+    batch_size: int = 256,
+    device: str = "cpu",
+    num_threads: int | None = None,
+) -> np.ndarray:
     """Embeddings (N, d_model) float32 of normalised chunks ``values`` (N, L, F): ReLU of the last
     encoder layer, mean over the non-padded steps."""
     values = np.asarray(values, dtype=np.float32)
@@ -51,17 +69,37 @@ def embed_chunks(model: TrajectoryEncoder, values: np.ndarray, padding: np.ndarr
     _check(model, values, padding)
     if len(values) == 0:
         return np.zeros((0, model.config.d_model), dtype=np.float32)
-    return _batches(model, [values, padding], batch_size, device, num_threads,
-                    lambda m, x, p: m.embed(x, p))
+    return _batches(
+        model,
+        [values, padding],
+        lambda m, x, p: m.embed(x, p),
+        batch_size=batch_size,
+        device=device,
+        num_threads=num_threads,
+    )
 
 
-def reconstruct(model: TrajectoryEncoder, values: np.ndarray, padding: np.ndarray, mask: np.ndarray,
-                batch_size: int = 1024, device: str = "cpu", num_threads: int | None = None) -> np.ndarray:
+def reconstruct(
+    model: TrajectoryEncoder,
+    values: np.ndarray,
+    padding: np.ndarray,
+    mask: np.ndarray,
+    *,
+    batch_size: int = 256,
+    device: str = "cpu",
+    num_threads: int | None = None,
+) -> np.ndarray:
     """The model's reconstruction (N, L, F) of normalised ``values`` with ``mask`` values hidden."""
     values = np.asarray(values, dtype=np.float32)
     padding = np.asarray(padding, dtype=bool)
     _check(model, values, padding)
     if mask.shape != values.shape:
         raise ValueError(f"mask shape {mask.shape} does not match values {values.shape}")
-    return _batches(model, [values, padding, np.asarray(mask, dtype=bool)], batch_size, device,
-                    num_threads, lambda m, x, p, k: m(x, p, k))
+    return _batches(
+        model,
+        [values, padding, np.asarray(mask, dtype=bool)],
+        lambda m, x, p, k: m(x, p, k),
+        batch_size=batch_size,
+        device=device,
+        num_threads=num_threads,
+    )

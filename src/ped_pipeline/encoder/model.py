@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass, fields
 import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
+from torch.utils.checkpoint import checkpoint
 
 ACTIVATIONS = ("relu", "gelu")
 POSITIONAL_ENCODINGS = ("learnable", "fixed")
@@ -45,10 +46,14 @@ class EncoderConfig:
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"model.activation={self.activation!r}: expected one of {ACTIVATIONS}")
         if self.positional_encoding not in POSITIONAL_ENCODINGS:
-            raise ValueError(f"model.positional_encoding={self.positional_encoding!r}: "
-                             f"expected one of {POSITIONAL_ENCODINGS}")
+            raise ValueError(
+                f"model.positional_encoding={self.positional_encoding!r}: "
+                f"expected one of {POSITIONAL_ENCODINGS}"
+            )
         if self.d_model % self.n_heads:
-            raise ValueError(f"model.d_model={self.d_model} must be divisible by n_heads={self.n_heads}")
+            raise ValueError(
+                f"model.d_model={self.d_model} must be divisible by n_heads={self.n_heads}"
+            )
         for name in ("n_features", "max_len", "d_model", "n_heads", "n_layers", "d_ff"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"model.{name}={getattr(self, name)} must be >= 1")
@@ -101,15 +106,17 @@ class MaskedBatchNorm1d(nn.Module):
             w = valid.unsqueeze(-1).to(x.dtype)  # (B, L, 1)
             n = w.sum()
             mean = (x * w).sum(dim=(0, 1)) / n  # (C,)
-            var = ((x - mean).square() * w).sum(dim=(0, 1)) / n  # (C,)
+            centred = x - mean
+            var = (centred.square() * w).sum(dim=(0, 1)) / n  # (C,)
             with torch.no_grad():
                 unbiased = var * (n / (n - 1).clamp(min=1.0))
                 self.running_mean.lerp_(mean, self.momentum)
                 self.running_var.lerp_(unbiased, self.momentum)
                 self.num_batches_tracked += 1
         else:
-            mean, var = self.running_mean, self.running_var
-        return (x - mean) * torch.rsqrt(var + self.eps) * self.weight + self.bias
+            centred, var = x - self.running_mean, self.running_var
+        # one (C,) factor: autograd then keeps only `centred` of the (B, L, C) tensors
+        return centred * (torch.rsqrt(var + self.eps) * self.weight) + self.bias
 
 
 class LearnablePositionalEncoding(nn.Module):
@@ -141,12 +148,28 @@ class FixedPositionalEncoding(nn.Module):
         return self.dropout(x + self.pe[: x.size(1)])
 
 
-class Dropout(nn.Module):
-    """Inverted dropout that draws a quarter of the random numbers ``nn.Dropout`` draws (CPU).
+class _KeepAndScale(torch.autograd.Function):
+    """y = x · keep · scale, whose backward keeps only the bool mask (1 byte per value, not 4)."""
 
-    On CPU, ``nn.Dropout``'s random draws cost about as much as the model's matrix products. Here
-    each 64-bit draw of torch's generator gives four 16-bit uniforms u; a value is kept when
-    u ≥ p (p rounded to a multiple of 2⁻¹⁶) and scaled by 1 / (1 − p). Seeded by
+    @staticmethod
+    def forward(ctx, x: Tensor, keep: Tensor, scale: float) -> Tensor:
+        ctx.save_for_backward(keep)
+        ctx.scale = scale
+        return x.mul(keep).mul_(scale)
+
+    @staticmethod
+    def backward(ctx, grad: Tensor) -> tuple[Tensor, None, None]:
+        (keep,) = ctx.saved_tensors
+        return grad.mul(keep).mul_(ctx.scale), None, None
+
+
+class Dropout(nn.Module):
+    """Inverted dropout, cheap in time and memory on CPU; ``relu=True`` applies ReLU first.
+
+    On CPU, ``nn.Dropout``'s random draws cost about as much as the model's matrix products, and it
+    keeps a float mask for the backward pass. Here each 64-bit draw of torch's generator gives four
+    16-bit uniforms u; a value is kept when u ≥ p (p rounded to a multiple of 2⁻¹⁶) and scaled by
+    1 / (1 − p); the backward pass keeps a bool mask, which also absorbs the ReLU (x > 0). Seeded by
     ``torch.manual_seed`` like ``nn.Dropout``; other devices use ``F.dropout``.
     """
 
@@ -157,16 +180,17 @@ class Dropout(nn.Module):
         self.p = p
         self.threshold = round(p * 65536)  # drop when the 16-bit uniform is below this
 
-    def forward(self, x: Tensor) -> Tensor:
+    def forward(self, x: Tensor, relu: bool = False) -> Tensor:
         if not self.training or self.threshold == 0:
-            return x
+            return F.relu(x) if relu else x
         if x.device.type != "cpu":
-            return F.dropout(x, self.p, training=True)
+            return F.dropout(F.relu(x) if relu else x, self.p, training=True)
         draws = torch.empty((x.numel() + 3) // 4, dtype=torch.int64).random_(-(2**63), 2**63 - 1)
         uniform = draws.view(torch.int16)[: x.numel()].view(x.shape)  # uniform on [−2¹⁵, 2¹⁵)
-        keep = 1.0 - self.threshold / 65536
-        scale = (uniform >= self.threshold - 32768).to(x.dtype).mul_(1.0 / keep)
-        return x * scale
+        keep = uniform >= self.threshold - 32768
+        if relu:
+            keep &= x > 0
+        return _KeepAndScale.apply(x, keep, 1.0 / (1.0 - self.threshold / 65536))
 
 
 class SelfAttention(nn.Module):
@@ -182,8 +206,9 @@ class SelfAttention(nn.Module):
         self.out_proj = nn.Linear(config.d_model, config.d_model)
         self.attn_dropout = Dropout(config.dropout)
 
-    def forward(self, x: Tensor, padding: Tensor, attn_mask: Tensor | None = None,
-                is_causal: bool = False) -> Tensor:
+    def forward(
+        self, x: Tensor, padding: Tensor, attn_mask: Tensor | None = None, is_causal: bool = False
+    ) -> Tensor:
         B, L, D = x.shape  # noqa: N806
         q, k, v = self.in_proj(x).split(D, dim=2)
         q, k, v = (t.view(B, L, self.n_heads, D // self.n_heads).transpose(1, 2) for t in (q, k, v))
@@ -194,13 +219,18 @@ class SelfAttention(nn.Module):
         if attn_mask is not None:  # nn semantics: True or −inf = may not attend (0/−inf masks only)
             allowed = allowed & (~attn_mask if attn_mask.dtype == torch.bool else attn_mask == 0)
         if self.training and self.dropout_p > 0:
-            att = (q @ k.transpose(-2, -1)) * (1.0 / math.sqrt(k.size(-1)))  # (B, H, L, L)
-            att = att.masked_fill(~allowed, float("-inf")).softmax(dim=-1)
-            y = self.attn_dropout(att) @ v
+            # the (B, H, L, L) weights are recomputed in the backward pass instead of kept
+            # (same dropout mask: the RNG state is restored), which saves most of the memory
+            y = checkpoint(self._attend, q, k, v, allowed, use_reentrant=False)
         else:
             y = F.scaled_dot_product_attention(q, k, v, attn_mask=allowed)
         y = y.transpose(1, 2).reshape(B, L, D)  # heads side by side again
         return self.out_proj(y)
+
+    def _attend(self, q: Tensor, k: Tensor, v: Tensor, allowed: Tensor) -> Tensor:
+        att = (q @ k.transpose(-2, -1)) * (1.0 / math.sqrt(k.size(-1)))  # (B, H, L, L)
+        att = att.masked_fill(~allowed, float("-inf")).softmax(dim=-1)
+        return self.attn_dropout(att) @ v  # (B, H, L, hd)
 
 
 class EncoderLayer(nn.Module):
@@ -217,14 +247,20 @@ class EncoderLayer(nn.Module):
         self.dropout1 = Dropout(p)
         self.norm1 = MaskedBatchNorm1d(d)
         self.linear1 = nn.Linear(d, config.d_ff)
-        self.activation = nn.ReLU() if config.activation == "relu" else nn.GELU()
+        self.relu = config.activation == "relu"
+        self.activation = nn.ReLU() if self.relu else nn.GELU()
         self.dropout = Dropout(p)
         self.linear2 = nn.Linear(config.d_ff, d)
         self.dropout2 = Dropout(p)
         self.norm2 = MaskedBatchNorm1d(d)
 
-    def forward(self, src: Tensor, src_mask: Tensor | None = None,
-                src_key_padding_mask: Tensor | None = None, is_causal: bool = False) -> Tensor:
+    def forward(
+        self,
+        src: Tensor,
+        src_mask: Tensor | None = None,
+        src_key_padding_mask: Tensor | None = None,
+        is_causal: bool = False,
+    ) -> Tensor:
         # src: (B, L, D); src_key_padding_mask: (B, L), True (or −inf) at padded steps
         if src_key_padding_mask is None:
             padding = torch.zeros(src.shape[:2], dtype=torch.bool, device=src.device)
@@ -233,7 +269,11 @@ class EncoderLayer(nn.Module):
         valid = ~padding
         attended = self.self_attn(src, padding, attn_mask=src_mask, is_causal=is_causal)
         x = self.norm1(src + self.dropout1(attended), valid)
-        ff = self.linear2(self.dropout(self.activation(self.linear1(x))))  # (B, L, D)
+        if self.relu:  # ReLU folded into the dropout's mask
+            hidden = self.dropout(self.linear1(x), relu=True)
+        else:
+            hidden = self.dropout(self.activation(self.linear1(x)))
+        ff = self.linear2(hidden)  # (B, L, D)
         return self.norm2(x + self.dropout2(ff), valid)
 
 
@@ -244,8 +284,11 @@ class TrajectoryEncoder(nn.Module):
         super().__init__()
         self.config = config
         self.project_inp = nn.Linear(config.n_inputs, config.d_model)
-        encoding = (LearnablePositionalEncoding if config.positional_encoding == "learnable"
-                    else FixedPositionalEncoding)
+        encoding = (
+            LearnablePositionalEncoding
+            if config.positional_encoding == "learnable"
+            else FixedPositionalEncoding
+        )
         self.pos_enc = encoding(config.d_model, config.max_len, config.dropout)
         self.layers = nn.ModuleList(EncoderLayer(config) for _ in range(config.n_layers))
         self.dropout = Dropout(config.dropout)
@@ -255,8 +298,10 @@ class TrajectoryEncoder(nn.Module):
         """ReLU of the last layer, (B, L, D). ``values`` (B, L, F) normalised, ``padding`` (B, L)
         True at padded steps, ``mask`` (B, L, F) True at hidden values (zeroed before the model)."""
         if values.shape[1] > self.config.max_len or values.shape[2] != self.config.n_features:
-            raise ValueError(f"encoder: input shape {tuple(values.shape)} does not fit the model "
-                             f"(at most {self.config.max_len} steps, {self.config.n_features} features)")
+            raise ValueError(
+                f"encoder: input shape {tuple(values.shape)} does not fit the model "
+                f"(at most {self.config.max_len} steps, {self.config.n_features} features)"
+            )
         if mask is None:
             mask = torch.zeros_like(values, dtype=torch.bool)
         x = values.masked_fill(mask, 0.0)

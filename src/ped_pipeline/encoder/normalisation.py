@@ -31,26 +31,40 @@ class Normaliser:
         if self.method not in METHODS:
             raise ValueError(f"normalisation.method={self.method!r}: expected one of {METHODS}")
         if self.position_frame not in POSITION_FRAMES:
-            raise ValueError(f"normalisation.position_frame={self.position_frame!r}: "
-                             f"expected one of {POSITION_FRAMES}")
+            raise ValueError(
+                f"normalisation.position_frame={self.position_frame!r}: "
+                f"expected one of {POSITION_FRAMES}"
+            )
         if len(self.mean) != len(self.std):
-            raise ValueError(f"normaliser: {len(self.mean)} means but {len(self.std)} standard deviations")
+            raise ValueError(
+                f"normaliser: {len(self.mean)} means but {len(self.std)} standard deviations"
+            )
 
     def to_dict(self) -> dict:
-        return {"method": self.method, "position_frame": self.position_frame,
-                "mean": [float(v) for v in self.mean], "std": [float(v) for v in self.std]}
+        return {
+            "method": self.method,
+            "position_frame": self.position_frame,
+            "mean": [float(v) for v in self.mean],
+            "std": [float(v) for v in self.std],
+        }
 
     @classmethod
     def from_dict(cls, data: dict) -> Normaliser:
-        return cls(method=data["method"], position_frame=data["position_frame"],
-                   mean=list(data["mean"]), std=list(data["std"]))
+        return cls(
+            method=data["method"],
+            position_frame=data["position_frame"],
+            mean=list(data["mean"]),
+            std=list(data["std"]),
+        )
 
     def transform(self, values: np.ndarray, padding: np.ndarray) -> np.ndarray:
         """Normalised float32 copy of ``values`` (N, L, F); padded steps are 0."""
         framed = to_frame(values, padding, self.position_frame)
         if len(self.mean) != framed.shape[-1]:
-            raise ValueError(f"normaliser was fitted on {len(self.mean)} features, "
-                             f"values have {framed.shape[-1]}")
+            raise ValueError(
+                f"normaliser was fitted on {len(self.mean)} features, "
+                f"values have {framed.shape[-1]}"
+            )
         scaled = (framed - np.asarray(self.mean)) / np.asarray(self.std)
         return np.where(padding[:, :, None], 0.0, scaled).astype(np.float32)
 
@@ -60,7 +74,9 @@ def to_frame(values: np.ndarray, padding: np.ndarray, position_frame: str) -> np
     values = np.asarray(values, dtype=np.float64)
     padding = np.asarray(padding, dtype=bool)
     if values.ndim != 3 or padding.shape != values.shape[:2]:
-        raise ValueError(f"values must be (N, L, F) and padding (N, L); got {values.shape} and {padding.shape}")
+        raise ValueError(
+            f"values must be (N, L, F) and padding (N, L); got {values.shape} and {padding.shape}"
+        )
     if position_frame == "chunk_start":
         values = values.copy()
         cols = list(POSITION_COLUMNS)
@@ -70,8 +86,12 @@ def to_frame(values: np.ndarray, padding: np.ndarray, position_frame: str) -> np
     return np.where(padding[:, :, None], 0.0, values)
 
 
-def fit_normaliser(values: np.ndarray, padding: np.ndarray, method: str = "standard",
-                   position_frame: str = "absolute") -> Normaliser:
+def fit_normaliser(
+    values: np.ndarray,
+    padding: np.ndarray,
+    method: str = "standard",
+    position_frame: str = "absolute",
+) -> Normaliser:
     """Fit on the real (non-padded) steps of ``values`` (N, L, F); ``none`` stores mean 0, std 1.
 
     A feature with zero spread gets std 1 (it is only shifted).
@@ -79,7 +99,9 @@ def fit_normaliser(values: np.ndarray, padding: np.ndarray, method: str = "stand
     framed = to_frame(values, padding, position_frame)
     real = framed[~np.asarray(padding, dtype=bool)]  # (n_real_steps, F)
     if len(real) == 0:
-        raise ValueError("fit_normaliser: no real (non-padded) step to fit on; is the training split empty?")
+        raise ValueError(
+            "fit_normaliser: no real (non-padded) step to fit on; is the training split empty?"
+        )
     n_features = framed.shape[-1]
     if method == "none":
         mean, std = np.zeros(n_features), np.ones(n_features)
@@ -89,4 +111,6 @@ def fit_normaliser(values: np.ndarray, padding: np.ndarray, method: str = "stand
         std = np.where(std > 1e-12, std, 1.0)
     else:
         raise ValueError(f"normalisation.method={method!r}: expected one of {METHODS}")
-    return Normaliser(method=method, position_frame=position_frame, mean=mean.tolist(), std=std.tolist())
+    return Normaliser(
+        method=method, position_frame=position_frame, mean=mean.tolist(), std=std.tolist()
+    )

@@ -30,6 +30,7 @@ logger = logging.getLogger(__name__)
 
 LOSSES = ("all", "masked")
 PRECISIONS = ("float32", "bfloat16")
+SECTIONS = ("masking", "normalisation", "model")  # nested in the train parameters, not TrainConfig
 
 
 @dataclass
@@ -57,12 +58,19 @@ class TrainConfig:
         if self.precision not in PRECISIONS:
             raise ValueError(f"train.precision={self.precision!r}: expected one of {PRECISIONS}")
         if self.max_epochs < 1 or self.batch_size < 1:
-            raise ValueError(f"train.max_epochs={self.max_epochs} and batch_size={self.batch_size} must be >= 1")
+            raise ValueError(
+                f"train.max_epochs={self.max_epochs} and batch_size={self.batch_size} must be >= 1"
+            )
 
     @classmethod
-    def from_dict(cls, params: dict) -> TrainConfig:
-        """The fields of ``params`` that are TrainConfig fields (nested sections are ignored)."""
+    def from_dict(cls, params: dict, sections: tuple[str, ...] = SECTIONS) -> TrainConfig:
+        """The ``train`` parameters without their nested ``sections``; an unknown key is an error."""
         known = {f.name for f in fields(cls)}
+        unknown = sorted(set(params) - known - set(sections))
+        if unknown:
+            raise ValueError(
+                f"unknown train setting(s) {unknown}; known: {sorted(known | set(sections))}"
+            )
         return cls(**{k: v for k, v in params.items() if k in known})
 
     def to_dict(self) -> dict:
@@ -86,7 +94,9 @@ def resolve_device(device: str) -> torch.device:
 
 
 @contextmanager
-def torch_settings(num_threads: int | None, deterministic: bool, device: torch.device) -> Iterator[None]:
+def torch_settings(
+    num_threads: int | None, deterministic: bool, device: torch.device
+) -> Iterator[None]:
     """Set torch's CPU threads and deterministic mode for the block, then restore them."""
     threads = torch.get_num_threads()
     was_deterministic = torch.are_deterministic_algorithms_enabled()
@@ -109,8 +119,13 @@ def seed_everything(seed: int) -> np.random.Generator:
     return np.random.default_rng(seed)
 
 
-def squared_error(prediction: torch.Tensor, target: torch.Tensor, padding: torch.Tensor,
-                  mask: torch.Tensor, loss: str) -> tuple[torch.Tensor, torch.Tensor]:
+def squared_error(
+    prediction: torch.Tensor,
+    target: torch.Tensor,
+    padding: torch.Tensor,
+    mask: torch.Tensor,
+    loss: str,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Sum of squared errors and number of values counted: every non-padded value (``all``) or
     only the hidden ones (``masked``)."""
     counted = mask if loss == "masked" else (~padding).unsqueeze(-1).expand_as(target)
@@ -122,22 +137,34 @@ def _check_inputs(values: np.ndarray, padding: np.ndarray, name: str, model: Enc
     if len(values) == 0:
         raise ValueError(f"the {name} split holds no chunk: cannot train the encoder")
     if values.ndim != 3 or values.shape[1:] != (model.max_len, model.n_features):
-        raise ValueError(f"{name} chunks have shape {values.shape[1:]} (steps, features); the model "
-                         f"expects ({model.max_len}, {model.n_features}) (model.max_len, n_features)")
+        raise ValueError(
+            f"{name} chunks have shape {values.shape[1:]} (steps, features); the model "
+            f"expects ({model.max_len}, {model.n_features}) (model.max_len, n_features)"
+        )
     if padding.shape != values.shape[:2]:
-        raise ValueError(f"{name} padding shape {padding.shape} does not match values {values.shape}")
+        raise ValueError(
+            f"{name} padding shape {padding.shape} does not match values {values.shape}"
+        )
     if padding.all(axis=1).any():
         raise ValueError(f"{name} split holds a chunk with no real step")
 
 
-def evaluate(model: TrajectoryEncoder, values: torch.Tensor, padding: torch.Tensor, masks: torch.Tensor,
-             loss: str, batch_size: int, autocast: dict) -> float:
+def evaluate(
+    model: TrajectoryEncoder,
+    values: torch.Tensor,
+    padding: torch.Tensor,
+    masks: torch.Tensor,
+    *,
+    loss: str,
+    batch_size: int,
+    autocast: dict,
+) -> float:
     """Mean squared error on fixed masks, eval mode, no gradients."""
     model.eval()
     total, count = 0.0, 0.0
     with torch.no_grad():
         for start in range(0, len(values), batch_size):
-            x, pad, m = (t[start:start + batch_size] for t in (values, padding, masks))
+            x, pad, m = (t[start : start + batch_size] for t in (values, padding, masks))
             with torch.autocast(**autocast):
                 prediction = model(x, pad, m)
             sq, n = squared_error(prediction.float(), x, pad, m, loss)
@@ -145,56 +172,86 @@ def evaluate(model: TrajectoryEncoder, values: torch.Tensor, padding: torch.Tens
     return total / count if count else float("nan")
 
 
-def train_encoder(model_config: EncoderConfig, masking: MaskingConfig, config: TrainConfig,
-                  schedule: list[dict], train_values: np.ndarray, train_padding: np.ndarray,
-                  val_values: np.ndarray, val_padding: np.ndarray, val_masks: np.ndarray) -> TrainResult:
-    """Train from normalised chunks; ``val_masks`` (S, N_val, L, F) holds one mask per hardening stage
-    (S = 1 unless the validation task hardens too). Returns the best model and the loss history."""
+def train_encoder(
+    model_config: EncoderConfig,
+    masking: MaskingConfig,
+    config: TrainConfig,
+    schedule: list[dict],
+    *,
+    train_values: np.ndarray,
+    train_padding: np.ndarray,
+    val_values: np.ndarray,
+    val_padding: np.ndarray,
+    val_masks: np.ndarray,
+) -> TrainResult:
+    """Train from normalised chunks (values (N, L, F), padding (N, L)); ``val_masks`` (S, N_val, L, F)
+    holds one mask per hardening stage (S = 1 unless the validation task hardens too). Returns the
+    best model and the loss history."""
     _check_inputs(train_values, train_padding, "train", model_config)
     _check_inputs(val_values, val_padding, "validation", model_config)
     if val_masks.ndim != 4 or val_masks.shape[1:] != val_values.shape:
-        raise ValueError(f"validation masks {val_masks.shape} do not match validation chunks {val_values.shape}")
+        raise ValueError(
+            f"validation masks {val_masks.shape} do not match validation chunks {val_values.shape}"
+        )
     if len(schedule) < config.max_epochs:
-        raise ValueError(f"the masking schedule covers {len(schedule)} epochs, max_epochs={config.max_epochs}")
+        raise ValueError(
+            f"the masking schedule covers {len(schedule)} epochs, max_epochs={config.max_epochs}"
+        )
     if config.loss == "masked" and masking.ratio <= 0:
         raise ValueError("train.loss='masked' needs masking.ratio > 0: nothing would be scored")
     device = resolve_device(config.device)
-    autocast = {"device_type": device.type, "dtype": torch.bfloat16,
-                "enabled": config.precision == "bfloat16"}
+    autocast = {
+        "device_type": device.type,
+        "dtype": torch.bfloat16,
+        "enabled": config.precision == "bfloat16",
+    }
 
     with torch_settings(config.num_threads, config.deterministic, device):
         rng = seed_everything(config.seed)
         model = TrajectoryEncoder(model_config).to(device)
         optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
-        x_train = torch.from_numpy(np.ascontiguousarray(train_values, dtype=np.float32)).to(device)
-        p_train = torch.from_numpy(np.ascontiguousarray(train_padding, dtype=bool)).to(device)
-        x_val = torch.from_numpy(np.ascontiguousarray(val_values, dtype=np.float32)).to(device)
-        p_val = torch.from_numpy(np.ascontiguousarray(val_padding, dtype=bool)).to(device)
-        m_val = torch.from_numpy(np.ascontiguousarray(val_masks, dtype=bool)).to(device)
+        x_train = torch.from_numpy(np.array(train_values, dtype=np.float32)).to(device)
+        p_train = torch.from_numpy(np.array(train_padding, dtype=bool)).to(device)
+        x_val = torch.from_numpy(np.array(val_values, dtype=np.float32)).to(device)
+        p_val = torch.from_numpy(np.array(val_padding, dtype=bool)).to(device)
+        m_val = torch.from_numpy(np.array(val_masks, dtype=bool)).to(device)
         n_train, n_features = len(train_values), model_config.n_features
 
         history: list[dict] = []
         best_loss, best_state, best_epoch, bad_epochs, stopped_early = math.inf, None, -1, 0, False
-        bar = tqdm(schedule[: config.max_epochs], desc="train encoder", unit="epoch",
-                   disable=not config.progress)
+        bar = tqdm(
+            schedule[: config.max_epochs],
+            desc="train encoder",
+            unit="epoch",
+            disable=not config.progress,
+        )
         for entry in bar:
             started = time.perf_counter()
             # fresh training masks for this epoch, padding never hidden
-            masks = noise_mask(train_padding, n_features, entry["ratio"], rng,
-                               distribution=masking.distribution, mode=masking.mode,
-                               mean_length=entry["mean_length"])
+            masks = noise_mask(
+                train_padding,
+                n_features,
+                entry["ratio"],
+                rng,
+                distribution=masking.distribution,
+                mode=masking.mode,
+                mean_length=entry["mean_length"],
+            )
             m_train = torch.from_numpy(masks).to(device)
             order = torch.from_numpy(rng.permutation(n_train)).to(device)
 
             model.train()
             total, count = 0.0, 0.0
             for start in range(0, n_train, config.batch_size):
-                batch = order[start:start + config.batch_size]
+                batch = order[start : start + config.batch_size]
                 x, pad, m = x_train[batch], p_train[batch], m_train[batch]
                 with torch.autocast(**autocast):
                     prediction = model(x, pad, m)
                 sq, n = squared_error(prediction.float(), x, pad, m, config.loss)
-                loss = sq / n.clamp(min=1.0) + config.l2_output * model.output_layer.weight.square().sum()
+                loss = (
+                    sq / n.clamp(min=1.0)
+                    + config.l2_output * model.output_layer.weight.square().sum()
+                )
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 if config.grad_clip > 0:
@@ -204,9 +261,23 @@ def train_encoder(model_config: EncoderConfig, masking: MaskingConfig, config: T
             train_loss = total / count if count else float("nan")
 
             stage_masks = m_val[min(entry["stage"], len(m_val) - 1)]
-            val_loss = evaluate(model, x_val, p_val, stage_masks, config.loss, config.batch_size, autocast)
-            history.append({**entry, "train_loss": train_loss, "validation_loss": val_loss,
-                            "seconds": time.perf_counter() - started})
+            val_loss = evaluate(
+                model,
+                x_val,
+                p_val,
+                stage_masks,
+                loss=config.loss,
+                batch_size=config.batch_size,
+                autocast=autocast,
+            )
+            history.append(
+                {
+                    **entry,
+                    "train_loss": train_loss,
+                    "validation_loss": val_loss,
+                    "seconds": time.perf_counter() - started,
+                }
+            )
             bar.set_postfix(train=f"{train_loss:.4g}", val=f"{val_loss:.4g}")
 
             if val_loss < best_loss - config.min_delta:
@@ -216,8 +287,11 @@ def train_encoder(model_config: EncoderConfig, masking: MaskingConfig, config: T
                 bad_epochs += 1
                 if config.patience and bad_epochs >= config.patience:
                     stopped_early = True
-                    logger.info("early stop after epoch %d: no better validation loss for %d epochs",
-                                entry["epoch"], bad_epochs)
+                    logger.info(
+                        "early stop after epoch %d: no better validation loss for %d epochs",
+                        entry["epoch"],
+                        bad_epochs,
+                    )
                     break
         bar.close()
 
@@ -227,7 +301,16 @@ def train_encoder(model_config: EncoderConfig, masking: MaskingConfig, config: T
         logger.warning("no finite validation loss: keeping the last weights")
         best_epoch = history[-1]["epoch"]
     model = model.cpu().eval()
-    logger.info("encoder trained: %d epochs, best validation loss %.6g at epoch %d",
-                len(history), best_loss, best_epoch)
-    return TrainResult(model=model, history=history, best_epoch=best_epoch,
-                       best_validation_loss=best_loss, stopped_early=stopped_early)
+    logger.info(
+        "encoder trained: %d epochs, best validation loss %.6g at epoch %d",
+        len(history),
+        best_loss,
+        best_epoch,
+    )
+    return TrainResult(
+        model=model,
+        history=history,
+        best_epoch=best_epoch,
+        best_validation_loss=best_loss,
+        stopped_early=stopped_early,
+    )

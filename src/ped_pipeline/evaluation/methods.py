@@ -28,7 +28,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -119,7 +119,9 @@ class ClusterMethodSettings:
         if self.location_filter is not None:
             g = np.asarray(self.location_filter, dtype=np.float64)
             if g.ndim != 2 or g.shape[0] != 2:
-                raise ValueError(f"location_filter must be a (2, q) generator matrix, got {g.shape}")
+                raise ValueError(
+                    f"location_filter must be a (2, q) generator matrix, got {g.shape}"
+                )
             object.__setattr__(self, "location_filter", tuple(map(tuple, g.tolist())))
         if self.heading_tolerance is not None and not self.heading_tolerance > 0:
             raise ValueError(f"heading_tolerance must be > 0 rad, got {self.heading_tolerance!r}")
@@ -200,7 +202,9 @@ class ClusterResources:
         fold_log: one record per fold and space fitted (clusters, noise, threshold, source).
     """
 
-    settings: dict[str, ClusterMethodSettings] = field(default_factory=lambda: method_settings(None))
+    settings: dict[str, ClusterMethodSettings] = field(
+        default_factory=lambda: method_settings(None)
+    )
     cluster_params: Mapping[str, Any] = field(default_factory=lambda: DEFAULT_CLUSTER_PARAMS)
     embeddings: VectorTable | None = None
     stage_indexes: dict[str, ClusterIndex] = field(default_factory=dict)
@@ -255,9 +259,9 @@ def cluster_resources(
 ) -> ClusterResources:
     """Resources from the pipeline's datasets and parameters.
 
-    The cluster stage's products are used only when they describe exactly the history of the
-    single fold: no cross-validation, ``cluster.history_splits`` = train + validation and both
-    indexes present; otherwise every space is fitted per fold (logged).
+    The cluster stage's index of a space is used only when it describes exactly the history of
+    the single fold: no cross-validation and ``cluster.history_splits`` = train + validation (and,
+    for the raw space, ``raw_space: standardised``); otherwise the space is fitted per fold.
     """
     evaluation_params = dict(evaluation_params or {})
     cluster = {**DEFAULT_CLUSTER_PARAMS, **dict(cluster_params or {})}
@@ -268,12 +272,7 @@ def cluster_resources(
         for name, index in (("raw", raw_index), ("transformer", transformer_index))
         if index is not None
     }
-    use_stage = (
-        cv_folds is None
-        and history_splits == {"train", "validation"}
-        and bool(stage)
-        and settings[RAW].raw_space == "standardised"
-    )
+    use_stage = cv_folds is None and history_splits == {"train", "validation"} and bool(stage)
     if cv_folds is None and not use_stage:
         logger.info("cluster methods: stage indexes not usable here, spaces fitted on the history")
     test_tracks = (
@@ -391,7 +390,11 @@ def prepare_space(space: str, ctx: FoldContext, resources: ClusterResources) -> 
     """The space of one fold: the cluster stage's (no CV) or fitted on the fold's history bank."""
     bank = ctx.bank
     raw_units = resources.settings[RAW].raw_space == "raw_units"
-    if resources.use_stage and space in resources.stage_indexes:
+    if (
+        resources.use_stage
+        and space in resources.stage_indexes
+        and not (space == "raw" and raw_units)
+    ):
         index = resources.stage_indexes[space]
         leaked = {str(c).rsplit("#", 1)[0] for c in index.chunk_ids} & resources.test_tracks
         if leaked:
@@ -399,7 +402,9 @@ def prepare_space(space: str, ctx: FoldContext, resources: ClusterResources) -> 
                 f"the {space} cluster index holds chunks of {len(leaked)} test tracks "
                 f"(e.g. {sorted(leaked)[0]!r}): it cannot serve this evaluation"
             )
-        fitted = FittedSpace(space, "cluster stage", index=index, members=_members(index, bank.chunk_id))
+        fitted = FittedSpace(
+            space, "cluster stage", index=index, members=_members(index, bank.chunk_id)
+        )
         if space == "raw":
             fitted.standardiser = resources.raw_standardiser
             if fitted.standardiser is None:
@@ -462,9 +467,7 @@ def nearest_clusters(fitted: FittedSpace, vector: np.ndarray, n_clusters: int) -
     chosen = [int(assignment.cluster[0])]
     if n_clusters == 1:
         return chosen
-    items, dist = exact_neighbours(
-        vector[None, :], fitted.item_vectors, len(index), index.metric
-    )
+    items, dist = exact_neighbours(vector[None, :], fitted.item_vectors, len(index), index.metric)
     items, dist = items[0], dist[0]
     ok = items >= 0
     clusters = np.asarray(index.clusters)[items[ok]]
@@ -499,8 +502,6 @@ def _prepare(method: str):
         settings = resources.settings[method]
         if settings.rotation == "heading" and ctx.options.frame != "relative":
             raise ValueError(f"{method}: rotation 'heading' needs options.frame 'relative'")
-        if settings.raw_space == "raw_units" and resources.use_stage:
-            resources = replace(resources, use_stage=False)
         fitted = prepare_space(SPACE_OF[method], ctx, resources)
         record = {"method": method, **fitted.record(ctx.fold)}
         resources.fold_log.append(record)

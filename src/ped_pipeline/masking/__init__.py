@@ -12,6 +12,12 @@ from ped_pipeline.masking.masks import (
 )
 
 __all__ = [
-    "DISTRIBUTIONS", "MODES", "MaskingConfig", "bernoulli_mask", "geometric_mask",
-    "hardening_schedule", "noise_mask", "validation_masks",
+    "DISTRIBUTIONS",
+    "MODES",
+    "MaskingConfig",
+    "bernoulli_mask",
+    "geometric_mask",
+    "hardening_schedule",
+    "noise_mask",
+    "validation_masks",
 ]

@@ -42,11 +42,15 @@ class MaskingConfig:
 
     def __post_init__(self) -> None:
         if self.distribution not in DISTRIBUTIONS:
-            raise ValueError(f"masking.distribution={self.distribution!r}: expected one of {DISTRIBUTIONS}")
+            raise ValueError(
+                f"masking.distribution={self.distribution!r}: expected one of {DISTRIBUTIONS}"
+            )
         if self.mode not in MODES:
             raise ValueError(f"masking.mode={self.mode!r}: expected one of {MODES}")
         if not 0.0 <= self.ratio <= 1.0 or not 0.0 <= self.ratio_max <= 1.0:
-            raise ValueError(f"masking.ratio={self.ratio} and ratio_max={self.ratio_max} must lie in [0, 1]")
+            raise ValueError(
+                f"masking.ratio={self.ratio} and ratio_max={self.ratio_max} must lie in [0, 1]"
+            )
         if self.mean_length < 1.0:
             raise ValueError(f"masking.mean_length={self.mean_length} must be >= 1 (steps)")
         if self.harden_every < 1:
@@ -61,8 +65,9 @@ def bernoulli_mask(shape: tuple[int, ...], ratio: float, rng: np.random.Generato
     return rng.random(shape) < ratio
 
 
-def geometric_mask(shape: tuple[int, ...], ratio: float, mean_length: float,
-                   rng: np.random.Generator) -> np.ndarray:
+def geometric_mask(
+    shape: tuple[int, ...], ratio: float, mean_length: float, rng: np.random.Generator
+) -> np.ndarray:
     """Markov-chain runs along axis 1 (time) of ``shape`` = (N, L, ...).
 
     State "hidden" is left with probability p_m = 1 / mean_length, state "shown" with
@@ -89,9 +94,16 @@ def geometric_mask(shape: tuple[int, ...], ratio: float, mean_length: float,
     return np.moveaxis(mask, 0, 1)
 
 
-def noise_mask(padding: np.ndarray, n_features: int, ratio: float, rng: np.random.Generator, *,
-               distribution: str = "bernoulli", mode: str = "concurrent",
-               mean_length: float = 3.0) -> np.ndarray:
+def noise_mask(
+    padding: np.ndarray,
+    n_features: int,
+    ratio: float,
+    rng: np.random.Generator,
+    *,
+    distribution: str = "bernoulli",
+    mode: str = "concurrent",
+    mean_length: float = 3.0,
+) -> np.ndarray:
     """A mask (N, L, F) for chunks with ``padding`` (N, L): True = hidden; padded steps never hidden.
 
     ``concurrent`` hides all features of a step together, ``separate`` draws each feature on its own.
@@ -100,7 +112,9 @@ def noise_mask(padding: np.ndarray, n_features: int, ratio: float, rng: np.rando
     if padding.ndim != 2:
         raise ValueError(f"noise_mask: padding must be (N, L), got shape {padding.shape}")
     if distribution not in DISTRIBUTIONS:
-        raise ValueError(f"noise_mask: distribution={distribution!r}: expected one of {DISTRIBUTIONS}")
+        raise ValueError(
+            f"noise_mask: distribution={distribution!r}: expected one of {DISTRIBUTIONS}"
+        )
     if mode not in MODES:
         raise ValueError(f"noise_mask: mode={mode!r}: expected one of {MODES}")
     n, length = padding.shape
@@ -123,17 +137,21 @@ def hardening_schedule(n_epochs: int, config: MaskingConfig) -> list[dict]:
         raise ValueError(f"hardening_schedule: n_epochs={n_epochs} must be >= 1")
     epochs = np.arange(n_epochs)
     stage = epochs // config.harden_every if config.harden else np.zeros_like(epochs)
-    ratio = np.minimum(max(config.ratio_max, config.ratio), config.ratio + stage * config.ratio_step)
-    length = np.minimum(max(config.length_max, config.mean_length),
-                        config.mean_length + stage * config.length_step)
+    ratio = np.minimum(
+        max(config.ratio_max, config.ratio), config.ratio + stage * config.ratio_step
+    )
+    length = np.minimum(
+        max(config.length_max, config.mean_length), config.mean_length + stage * config.length_step
+    )
     return [
         {"epoch": int(e), "stage": int(s), "ratio": round(float(r), 10), "mean_length": float(m)}
         for e, s, r, m in zip(epochs, stage, ratio, length, strict=True)
     ]
 
 
-def validation_masks(padding: np.ndarray, n_features: int, schedule: list[dict],
-                     config: MaskingConfig, seed: int) -> np.ndarray:
+def validation_masks(
+    padding: np.ndarray, n_features: int, schedule: list[dict], config: MaskingConfig, seed: int
+) -> np.ndarray:
     """Fixed validation masks (S, N, L, F): one per hardening stage when ``harden_validation``, else
     one (S = 1) drawn with the first epoch's settings. Seeded: the same seed gives the same masks."""
     stages = sorted({entry["stage"] for entry in schedule}) if config.harden_validation else [0]
@@ -142,7 +160,15 @@ def validation_masks(padding: np.ndarray, n_features: int, schedule: list[dict],
     for stage in stages:
         entry = first[stage]
         rng = np.random.default_rng([seed, stage])
-        masks.append(noise_mask(padding, n_features, entry["ratio"], rng,
-                                distribution=config.distribution, mode=config.mode,
-                                mean_length=entry["mean_length"]))
+        masks.append(
+            noise_mask(
+                padding,
+                n_features,
+                entry["ratio"],
+                rng,
+                distribution=config.distribution,
+                mode=config.mode,
+                mean_length=entry["mean_length"],
+            )
+        )
     return np.stack(masks)

@@ -12,13 +12,13 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from kedro.framework.session import KedroSession
-from kedro.framework.startup import bootstrap_project
 from kedro.io import DataCatalog, MemoryDataset
 from kedro.runner import SequentialRunner
+from kedro_datasets.json import JSONDataset
 from matplotlib.figure import Figure
 from mlflow.tracking import MlflowClient
 
+from ped_pipeline.datasets.torch_model import TorchModelDataset
 from ped_pipeline.encoder import TrajectoryEncoder
 from ped_pipeline.pipelines.train import create_pipeline
 from ped_pipeline.pipelines.train.nodes import make_masking, plot_training_curve, split_chunks
@@ -26,8 +26,13 @@ from ped_pipeline.trajectories import DT, chunk_tracks
 
 ROOT = Path(__file__).resolve().parents[3]
 PARAMS = yaml.safe_load((ROOT / "conf" / "base" / "parameters_train.yml").read_text())["train"]
-TINY = {"max_epochs": 2, "batch_size": 32, "num_threads": 1, "progress": False,
-        "model": {"d_model": 16, "n_heads": 2, "n_layers": 1, "d_ff": 32}}
+TINY = {
+    "max_epochs": 2,
+    "batch_size": 32,
+    "num_threads": 1,
+    "progress": False,
+    "model": {"d_model": 16, "n_heads": 2, "n_layers": 1, "d_ff": 32},
+}
 
 
 def tiny_params(**overrides) -> dict:
@@ -44,15 +49,33 @@ def hand_made(n_tracks: int = 12, rows: int = 120) -> tuple[pd.DataFrame, pd.Dat
     for i in range(n_tracks):
         t = np.arange(rows) * DT
         v = rng.uniform(0.5, 1.5, 2) * rng.choice([-1, 1], 2)
-        parts.append(pd.DataFrame({
-            "intersection": "A", "recording": "A/r", "track_id": f"A/r/P{i}", "frame": np.arange(rows),
-            "t": t, "x": v[0] * t, "y": v[1] * t + 0.1 * np.sin(t), "vx": v[0],
-            "vy": v[1] + 0.1 * np.cos(t), "ax": 0.0, "ay": -0.1 * np.sin(t),
-        }))
+        parts.append(
+            pd.DataFrame(
+                {
+                    "intersection": "A",
+                    "recording": "A/r",
+                    "track_id": f"A/r/P{i}",
+                    "frame": np.arange(rows),
+                    "t": t,
+                    "x": v[0] * t,
+                    "y": v[1] * t + 0.1 * np.sin(t),
+                    "vx": v[0],
+                    "vy": v[1] + 0.1 * np.cos(t),
+                    "ax": 0.0,
+                    "ay": -0.1 * np.sin(t),
+                }
+            )
+        )
     chunks, _ = chunk_tracks(pd.concat(parts, ignore_index=True))
     split = ["train"] * 8 + ["validation"] * 3 + ["test"] * (n_tracks - 11)
-    track_split = pd.DataFrame({"intersection": "A", "recording": "A/r",
-                                "track_id": [f"A/r/P{i}" for i in range(n_tracks)], "split": split})
+    track_split = pd.DataFrame(
+        {
+            "intersection": "A",
+            "recording": "A/r",
+            "track_id": [f"A/r/P{i}" for i in range(n_tracks)],
+            "split": split,
+        }
+    )
     return chunks, track_split
 
 
@@ -70,7 +93,9 @@ def test_split_chunks_errors_name_the_problem():
     no_validation = track_split.assign(split=track_split["split"].replace("validation", "test"))
     with pytest.raises(ValueError, match="validation split holds no chunk"):
         split_chunks(chunks, no_validation, PARAMS["model"])
-    with pytest.raises(ValueError, match="chunks have 50 steps, the encoder expects model.max_len=40"):
+    with pytest.raises(
+        ValueError, match="chunks have 50 steps, the encoder expects model.max_len=40"
+    ):
         split_chunks(chunks, track_split, {**PARAMS["model"], "max_len": 40})
     with pytest.raises(ValueError, match=r"lacks column\(s\) \['ax'\]"):
         split_chunks(chunks.drop(columns="ax"), track_split, PARAMS["model"])
@@ -86,60 +111,82 @@ def test_masking_node_gives_fixed_masks_and_the_schedule():
     assert len(schedule) == 37 and schedule[10]["ratio"] == pytest.approx(0.15)
 
 
-def run_in_memory(chunks: pd.DataFrame, track_split: pd.DataFrame, params: dict) -> DataCatalog:
+def run_in_memory(
+    chunks: pd.DataFrame, track_split: pd.DataFrame, params: dict, files: Path
+) -> DataCatalog:
+    """The pipeline on an in-memory catalog; the outputs that later nodes consume (and the runner
+    then releases) go to files."""
     pipeline = create_pipeline()
-    inputs = {"chunks": chunks, "track_split": track_split, "params:train": params,
-              **{f"params:train.{k}": v for k, v in params.items()}}
+    inputs = {
+        "chunks": chunks,
+        "track_split": track_split,
+        "params:train": params,
+        **{f"params:train.{k}": v for k, v in params.items()},
+    }
     catalog = DataCatalog({name: MemoryDataset(value) for name, value in inputs.items()})
     for name in pipeline.all_outputs():
         catalog[name] = MemoryDataset(copy_mode="assign")
+    catalog["encoder_model"] = TorchModelDataset(filepath=str(files / "encoder_model.pt"))
+    for name in ("encoder_normalisation", "training_history"):
+        catalog[name] = JSONDataset(filepath=str(files / f"{name}.json"))
     SequentialRunner().run(pipeline, catalog)
     return catalog
 
 
-def test_pipeline_on_an_in_memory_catalog():
+def test_pipeline_on_an_in_memory_catalog(tmp_path):
     chunks, track_split = hand_made()
-    catalog = run_in_memory(chunks, track_split, tiny_params())
+    catalog = run_in_memory(chunks, track_split, tiny_params(), tmp_path)
     model = catalog.load("encoder_model")
     assert isinstance(model, TrajectoryEncoder) and model.config.d_model == 16
     metrics = catalog.load("training_metrics")
     assert [m["step"] for m in metrics["train_loss"]] == [0, 1]
     assert len(metrics["validation_loss"]) == 2
     report = catalog.load("learning_check_report")
-    assert {"model_mse", "interpolation_mse", "chunk_mean_mse", "model_beats_interpolation"} <= set(report)
+    assert {"model_mse", "interpolation_mse", "chunk_mean_mse", "model_beats_interpolation"} <= set(
+        report
+    )
     assert report["interpolation_mse"] < report["chunk_mean_mse"]
-    assert set(catalog.load("learning_check_metrics")) >= {"model_mse", "interpolation_mse", "chunk_mean_mse"}
+    assert set(catalog.load("learning_check_metrics")) >= {
+        "model_mse",
+        "interpolation_mse",
+        "chunk_mean_mse",
+    }
     assert isinstance(catalog.load("training_curve"), Figure)
     normalisation = catalog.load("encoder_normalisation")
     assert normalisation["method"] == "standard" and len(normalisation["mean"]) == 6
+    history = catalog.load("training_history")
+    assert history["n_parameters"] == model.n_parameters() and history["train_chunks"] == 24
 
 
 def test_training_curve_marks_best_epoch_and_hardening():
-    epochs = [{"epoch": e, "stage": e // 2, "train_loss": 1 / (e + 1), "validation_loss": 1.2 / (e + 1)}
-              for e in range(5)]
+    epochs = [
+        {"epoch": e, "stage": e // 2, "train_loss": 1 / (e + 1), "validation_loss": 1.2 / (e + 1)}
+        for e in range(5)
+    ]
     figure = plot_training_curve({"epochs": epochs, "best_epoch": 4, "loss": "all"})
     labels = [t.get_text() for t in figure.axes[0].get_legend().get_texts()]
     assert labels == ["train", "validation", "best (epoch 5)", "masking hardened"]
 
 
 @pytest.mark.slow
-def test_kedro_session_on_sind_logs_params_losses_model_and_curve(sind_processed, tmp_path, monkeypatch):
-    """``kedro run --pipelines=train`` then ``--pipelines=embed`` in a copy of the SinD project."""
+def test_kedro_run_on_sind_logs_params_losses_model_and_curve(
+    sind_processed, tmp_path, monkeypatch, run_kedro
+):
+    """``kedro run --pipelines=train`` then ``--pipelines=embed`` in a copy of the SinD project,
+    each a real KedroSession in its own process, logging to a fresh MLflow store."""
     store = tmp_path / "mlflow"
     store.mkdir()
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{store / 'mlflow.db'}")
     project = tmp_path / "project"
-    shutil.copytree(sind_processed.project_path, project, ignore=shutil.ignore_patterns("mlflow.db", "mlruns"))
+    shutil.copytree(sind_processed.project_path, project)
     data = project / "data" / "sind"
-    runtime = {"train": {"max_epochs": 2, "num_threads": 1, "progress": False,
-                         "model": {"d_model": 32, "n_heads": 4, "n_layers": 1, "d_ff": 64}},
-               "embed": {"num_threads": 1}}
+    tiny = (
+        "train.max_epochs=2,train.num_threads=1,train.progress=false,train.model.d_model=32,"
+        "train.model.n_heads=4,train.model.n_layers=1,train.model.d_ff=64,embed.num_threads=1"
+    )
 
-    bootstrap_project(project)
-    with KedroSession.create(project_path=project, env="sind", runtime_params=runtime) as session:
-        session.run(pipeline_names=["train"])
-    with KedroSession.create(project_path=project, env="sind", runtime_params=runtime) as session:
-        session.run(pipeline_names=["embed"])
+    run_kedro(project, "run", "--env=sind", "--pipelines=train", f"--params={tiny}")
+    run_kedro(project, "run", "--env=sind", "--pipelines=embed", "--params=embed.num_threads=1")
 
     history = json.loads((data / "08_reporting" / "training_history.json").read_text())
     assert len(history["epochs"]) == 2 and history["model"]["d_model"] == 32
@@ -149,7 +196,9 @@ def test_kedro_session_on_sind_logs_params_losses_model_and_curve(sind_processed
     embeddings = pd.read_parquet(data / "07_model_output" / "embeddings.parquet")
     assert list(embeddings.columns) == ["chunk_id", *[f"e{i}" for i in range(32)]]
     assert embeddings["chunk_id"].tolist() == sind_processed.chunks["chunk_id"].unique().tolist()
-    assert (embeddings.dtypes.iloc[1:] == np.float32).all() and np.isfinite(embeddings.iloc[:, 1:]).all().all()
+    assert (embeddings.dtypes.iloc[1:] == np.float32).all() and np.isfinite(
+        embeddings.iloc[:, 1:]
+    ).all().all()
 
     client = MlflowClient()
     experiment = client.get_experiment_by_name("ped_pipeline_sind")
@@ -163,9 +212,16 @@ def test_kedro_session_on_sind_logs_params_losses_model_and_curve(sind_processed
         steps = [(m.step, m.value) for m in client.get_metric_history(run.info.run_id, name)]
         assert [s for s, _ in steps] == [0, 1]
         assert [v for _, v in steps] == [h[name.split(".")[1]] for h in history["epochs"]]
-    assert run.data.metrics["learning_check.interpolation_mse"] == pytest.approx(check["interpolation_mse"])
+    assert run.data.metrics["learning_check.interpolation_mse"] == pytest.approx(
+        check["interpolation_mse"]
+    )
     assert run.data.metrics["learning_check.model_mse"] == pytest.approx(check["model_mse"])
     artifacts = {a.path for a in client.list_artifacts(run.info.run_id)}
-    assert {"training_curve.png", "learning_check.json", "training_history.json", "model"} <= artifacts
+    assert {
+        "training_curve.png",
+        "learning_check.json",
+        "training_history.json",
+        "model",
+    } <= artifacts
     model_files = {a.path for a in client.list_artifacts(run.info.run_id, "model")}
     assert model_files == {"model/encoder_model.pt", "model/encoder_normalisation.json"}

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 
+import ped_pipeline.evaluation.methods  # noqa: F401  [evaluation]: registers raw_clusters, transformer_clusters
 from ped_pipeline.reachability import ReachabilityOptions
 from ped_pipeline.selection.evaluate import (
     SelectionSettings,

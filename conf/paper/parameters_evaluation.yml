@@ -1,0 +1,13 @@
+# Paper environment: the nearest single cluster, no rotation, no filters, raw features in raw units.
+evaluation:
+  setting: paper settings   # name in figures and summaries
+  cluster_methods:
+    n_clusters: 1
+    rotation: none
+    location_filter: null
+    heading_tolerance: null
+    raw_space: raw_units      # the paper clusters unscaled time means (used where fitted per fold)
+  figures:
+    compare_with:             # the defaults' summaries, when they evaluated the same instances
+      - data/08_reporting/evaluation_summary.json
+      - data/sind/08_reporting/evaluation_summary.json

@@ -1,0 +1,21 @@
+# Paper environment: the paper's encoder and training task (METHOD.md §3).
+train:
+  max_epochs: 37
+  loss: all                  # MSE over every non-padded value
+  masking:
+    distribution: bernoulli
+    mode: concurrent         # all features of a step together
+    ratio: 0.1
+    harden: true             # r += 0.05, l_m += 1 every 10 epochs
+    harden_every: 10
+    ratio_step: 0.05
+    length_step: 1.0
+    length_max: 20.0
+    harden_validation: true  # the reference code hardens the validation task too
+  normalisation:
+    method: none             # raw metres, m/s, m/s²
+    position_frame: absolute
+  model:
+    mask_channel: false      # the paper's 602,886 parameters
+    positional_encoding: learnable
+    activation: relu

@@ -1,0 +1,143 @@
+"""An encoder retrained on one fold's history (``evaluation.cv.retrain_encoder: true``).
+
+By default the transformer space of every cross-validation fold uses the one encoder trained on the
+environment's train split, which saw most test tracks of the folds (self-supervised, without their
+future, but it shaped the space they are queried in): reported as such. With retraining, each fold
+trains its own encoder on the fold's history only, with the ``train`` parameters (same core calls
+as the train pipeline): training chunks = history tracks of split train or test, validation chunks =
+history tracks of split validation; then every chunk is embedded with it (eval mode, unmasked).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ped_pipeline.trajectories import FEATURES, chunk_tensor
+
+from .methods import VectorTable
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class EncoderTraining:
+    """Every chunk as arrays, the split of its track, and the ``train`` / ``embed`` settings."""
+
+    chunk_id: np.ndarray
+    values: np.ndarray  # (N, L, 6) raw units
+    padding: np.ndarray  # (N, L)
+    track_id: np.ndarray
+    split: np.ndarray
+    train_params: Mapping[str, Any]
+    embed_batch_size: int = 1024
+
+    @classmethod
+    def from_tables(
+        cls,
+        chunks: pd.DataFrame,
+        track_split: pd.DataFrame,
+        train_params: Mapping[str, Any],
+        embed_batch_size: int = 1024,
+    ) -> EncoderTraining:
+        ids, values, padding = chunk_tensor(chunks)
+        track = pd.Series(ids).str.rsplit("#", n=1).str[0].to_numpy()
+        split = track_split.set_index("track_id")["split"].reindex(track).to_numpy()
+        return cls(ids, values, padding, track, split, dict(train_params), embed_batch_size)
+
+
+_CACHE: dict[str, VectorTable] = {}  # deterministic results, reused by later nodes of a run
+_CACHE_SIZE = 16
+
+
+def _key(training: EncoderTraining, history_tracks: set) -> str:
+    digest = hashlib.sha256()
+    for part in (
+        json.dumps(dict(training.train_params), sort_keys=True, default=str),
+        "\n".join(sorted(map(str, history_tracks))),
+        "\n".join(map(str, training.chunk_id)),
+    ):
+        digest.update(part.encode())
+    digest.update(np.ascontiguousarray(training.values).tobytes())
+    return digest.hexdigest()
+
+
+def fold_embeddings(training: EncoderTraining, history_tracks: set) -> VectorTable:
+    """Train an encoder on the fold's history tracks and embed every chunk with it.
+
+    Training is seeded and deterministic, so the result is kept (per process, 16 folds at most)
+    and a later node of the same run (the scenario drawings) reuses it instead of retraining.
+    """
+    key = _key(training, history_tracks)
+    if key not in _CACHE:
+        if len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = _train_and_embed(training, history_tracks)
+    return _CACHE[key]
+
+
+def _train_and_embed(training: EncoderTraining, history_tracks: set) -> VectorTable:
+    from ped_pipeline.encoder import (
+        EncoderConfig,
+        TrainConfig,
+        embed_chunks,
+        fit_normaliser,
+        train_encoder,
+    )
+    from ped_pipeline.masking import MaskingConfig, hardening_schedule, validation_masks
+
+    params = dict(training.train_params)
+    in_history = np.isin(training.track_id, np.asarray(sorted(history_tracks), dtype=object))
+    validation = in_history & (training.split == "validation")
+    train = in_history & ~validation
+    if not validation.any() or not train.any():
+        raise ValueError(
+            f"retrain_encoder: the fold's history has {int(train.sum())} training and "
+            f"{int(validation.sum())} validation chunks; both must be > 0"
+        )
+    norm = dict(params.get("normalisation") or {})
+    normaliser = fit_normaliser(
+        training.values[train],
+        training.padding[train],
+        method=norm.get("method", "standard"),
+        position_frame=norm.get("position_frame", "absolute"),
+    )
+    masking = MaskingConfig(**dict(params.get("masking") or {}))
+    config = TrainConfig.from_dict({**params, "progress": False})
+    schedule = hardening_schedule(config.max_epochs, masking)
+    masks = validation_masks(
+        training.padding[validation], len(FEATURES), schedule, masking, seed=config.seed
+    )
+    result = train_encoder(
+        EncoderConfig.from_dict(dict(params.get("model") or {})),
+        masking,
+        config,
+        schedule,
+        train_values=normaliser.transform(training.values[train], training.padding[train]),
+        train_padding=training.padding[train],
+        val_values=normaliser.transform(training.values[validation], training.padding[validation]),
+        val_padding=training.padding[validation],
+        val_masks=masks,
+    )
+    logger.info(
+        "fold encoder: %d train / %d validation chunks, best epoch %d",
+        int(train.sum()),
+        int(validation.sum()),
+        result.best_epoch,
+    )
+    vectors = embed_chunks(
+        result.model,
+        normaliser.transform(training.values, training.padding),
+        training.padding,
+        batch_size=training.embed_batch_size,
+        device=config.device,
+        num_threads=config.num_threads,
+    )
+    return VectorTable(pd.Index(training.chunk_id.astype(str)), vectors.astype(np.float64))
