@@ -7,10 +7,8 @@ strict: false           # true: stop at the first bad row or file instead of qua
 
 # Intersection of each recording: its first folder below raw_dir unless an entry lists it under
 # `recordings` (glob patterns). `map` (relative to raw_dir) and `regions` (relative to the project)
-# give the labeling oracle its regions.
-intersections:
-  Demo:
-    regions: ${globals:data_root}/01_raw/demo/Demo/regions.geojson
+# give the labeling oracle its regions; the demo's regions come from the demo_data pipeline.
+intersections: {}
 
 ingest:
   savgol_window: 7      # xy only: Savitzky–Golay window (samples) for velocities and accelerations

@@ -10,12 +10,16 @@ import yaml
 from kedro.io import DataCatalog, MemoryDataset
 from kedro.runner import SequentialRunner
 
+from ped_pipeline.demo.intersection import Geometry, regions_geojson
 from ped_pipeline.pipelines.reachability import create_pipeline
 from ped_pipeline.pipelines.reachability.nodes import summarise_reachable_sets
 from ped_pipeline.selection.evaluate import SelectionSettings
 from ped_pipeline.trajectories import chunk_tracks, drop_stationary, ingest_recordings, split_tracks
 
 ROOT = Path(__file__).resolve().parents[3]
+CLUSTER_METHOD_INPUTS = ("embeddings", "raw_feature_standardiser", "raw_cluster_index",
+                         "transformer_cluster_index", "params:cluster", "params:train",
+                         "params:evaluation")
 SIND = (ROOT / ".." / "shared" / "sind").resolve()
 
 
@@ -62,7 +66,8 @@ def cv_run():
         "Chongqing": {"map": "Chongqing/NR_ll2.osm"},
         "Tianjin": {"map": "Tianjin/mapfile-Tianjin.osm"},
     }
-    params = _params(cv_folds=10, intersections=["Changchun", "Chongqing"], n_jobs=2)
+    params = _params(cv_folds=10, intersections=["Changchun", "Chongqing"], n_jobs=2,
+                     methods=["baseline", "labeling", "physics"])
     catalog = DataCatalog(
         {
             "tracks": MemoryDataset(tracks),
@@ -71,6 +76,9 @@ def cv_run():
             "params:intersections": MemoryDataset(intersections),
             "params:raw_dir": MemoryDataset(str(SIND)),
             "params:reachability": MemoryDataset(params),
+            "demo_regions": MemoryDataset(regions_geojson(Geometry())),
+            # Inputs of the cluster methods, which these methods never read.
+            **{name: MemoryDataset("unused") for name in CLUSTER_METHOD_INPUTS},
         }
     )
     for name in (
@@ -115,7 +123,7 @@ def test_every_instance_served_by_every_method_or_a_recorded_fallback(cv_run):
 
 
 def test_regions_labels_and_summary(cv_run):
-    assert sorted(cv_run["intersection_regions"]) == ["Changchun", "Chongqing", "Tianjin"]
+    assert sorted(cv_run["intersection_regions"]) == ["Changchun", "Chongqing", "Demo", "Tianjin"]
     assert (cv_run["chunk_labels"]["label"] != "unavailable").all()
     summary = cv_run["reachability_summary"]
     assert summary["instances"] == 386 and summary["steps_of_times"] == {

@@ -20,7 +20,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from ped_pipeline.clustering import ClusterIndex
-from ped_pipeline.evaluation import cluster_resources, use_resources
+from ped_pipeline.evaluation import RAW, TRANSFORMER, cluster_resources, use_resources
 from ped_pipeline.evaluation.figures import (
     METHOD_NAMES,
     inclusion_vs_area,
@@ -140,6 +140,11 @@ def compute_reachable_sets_with_cluster_methods(  # noqa: PLR0917 (a Kedro node:
     unless ``evaluation.cv.retrain_encoder``)."""
     from ped_pipeline.pipelines.reachability.nodes import compute_reachable_sets
 
+    settings, _ = _settings(parameters)
+    if not set(settings.methods) & {RAW, TRANSFORMER}:  # the extra inputs are not read at all
+        return compute_reachable_sets(
+            reachability_instances, chunks, track_split, chunk_labels, parameters
+        )
     inputs = collect_cluster_method_inputs(
         embeddings,
         raw_feature_standardiser,
@@ -149,7 +154,6 @@ def compute_reachable_sets_with_cluster_methods(  # noqa: PLR0917 (a Kedro node:
         train_parameters,
         evaluation_parameters,
     )
-    settings, _ = _settings(parameters)
     resources = _resources(inputs, settings, reachability_instances, chunks, track_split)
     logger.info("cluster methods: encoder %s", resources.encoder_mode)
     with use_resources(resources):

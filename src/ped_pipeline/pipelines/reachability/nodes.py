@@ -19,19 +19,28 @@ from ped_pipeline.selection.evaluate import (
 )
 from ped_pipeline.selection.instances import build_instances
 from ped_pipeline.selection.oracle import label_chunks
-from ped_pipeline.selection.regions import CROSSWALK_MARGIN, SIDEWALK_WIDTH, intersection_regions
+from ped_pipeline.selection.regions import (
+    CROSSWALK_MARGIN,
+    SIDEWALK_WIDTH,
+    intersection_regions,
+    validate_regions,
+)
 
 logger = logging.getLogger(__name__)
 
 
-def build_intersection_regions(intersections: dict | None, raw_dir: str, parameters: dict) -> dict:
-    """``intersections`` parameter → {intersection: regions FeatureCollection}.
+def build_intersection_regions(intersections: dict | None, raw_dir: str, parameters: dict,
+                               demo_regions: dict) -> dict:
+    """``intersections`` parameter and the demo's regions → {intersection: regions FeatureCollection}.
 
     Map paths are relative to ``raw_dir``, regions files to the project root (the working
-    directory of ``kedro run``). Intersections without regions are left out (labeling unavailable).
+    directory of ``kedro run``). The demo's regions come through the catalog (so the demo is
+    generated first) under the name in their properties, unless the parameter names that
+    intersection. Intersections without regions are left out (labeling unavailable).
     """
     regions = (parameters or {}).get("regions") or {}
-    return intersection_regions(
+    demo = validate_regions(demo_regions, "demo_regions")
+    return {demo["properties"]["name"]: demo} | intersection_regions(
         intersections,
         raw_dir,
         Path.cwd(),
