@@ -1,6 +1,6 @@
 """Encoder speed and memory: training throughput, s/epoch, peak RSS, embedding throughput (JSON out).
 
-    python benchmarks/bench_encoder.py [--chunks 5000] [--epochs 2] [--precision float32]
+    python benchmarks/bench_encoder.py [--chunks 5000] [--epochs 3] [--precision float32]
                                        [--threads N] [--device auto] [--out results.json]
 
 The chunks are the real SinD sample (../shared/sind) cut into 50-step chunks and tiled to at
@@ -64,7 +64,7 @@ def sind_chunks(n_chunks: int) -> tuple[np.ndarray, np.ndarray, int]:
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--chunks", type=int, default=5000)
-    parser.add_argument("--epochs", type=int, default=2)
+    parser.add_argument("--epochs", type=int, default=3)
     parser.add_argument("--precision", choices=["float32", "bfloat16"], default="float32")
     parser.add_argument(
         "--threads", type=int, default=None, help="torch CPU threads (default: all cores)"
@@ -153,6 +153,7 @@ def main(argv: list[str] | None = None) -> dict:
         "seconds_per_epoch_median": median_epoch,
         # train + validation chunks per second of epoch time, the reference's measure
         "train_chunks_per_second": len(values) / median_epoch,
+        "train_chunks_per_second_best_epoch": len(values) / min(epoch_seconds),
         "train_cpu_seconds_per_epoch": train_cpu_seconds / args.epochs,  # all threads together
         "load_average_1min": os.getloadavg()[0],  # > cores: a busy machine, times are inflated
         "embedding": {
