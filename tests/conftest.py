@@ -22,8 +22,16 @@ os.environ["MLFLOW_TRACKING_URI"] = f"sqlite:///{_STORE / 'mlflow.db'}"
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 SIND = (PROJECT_ROOT / ".." / "shared" / "sind").resolve()
-LAYERS = ("01_raw", "02_intermediate", "03_primary", "04_feature", "05_model_input", "06_models",
-          "07_model_output", "08_reporting")
+LAYERS = (
+    "01_raw",
+    "02_intermediate",
+    "03_primary",
+    "04_feature",
+    "05_model_input",
+    "06_models",
+    "07_model_output",
+    "08_reporting",
+)
 
 
 @pytest.fixture(scope="session")
@@ -54,10 +62,18 @@ def project_copy(tmp_path: Path) -> Path:
 
 def kedro(project: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
     """Run the kedro CLI in ``project`` (a real session in its own process)."""
-    result = subprocess.run([sys.executable, "-m", "kedro", *args], cwd=project, capture_output=True,
-                            text=True, env=os.environ.copy(), check=False)
+    result = subprocess.run(
+        [sys.executable, "-m", "kedro", *args],
+        cwd=project,
+        capture_output=True,
+        text=True,
+        env=os.environ.copy(),
+        check=False,
+    )
     if check and result.returncode != 0:
-        raise AssertionError(f"kedro {' '.join(args)} failed:\n{result.stdout[-4000:]}\n{result.stderr[-4000:]}")
+        raise AssertionError(
+            f"kedro {' '.join(args)} failed:\n{result.stdout[-4000:]}\n{result.stderr[-4000:]}"
+        )
     return result
 
 
@@ -90,13 +106,20 @@ def demo_processed(tmp_path_factory) -> SimpleNamespace:
     project = copy_project(tmp_path_factory.mktemp("demo") / "project")
     kedro(project, "run", "--pipelines=demo_data,data_processing", f"--params={SMALL_DEMO}")
     data = project / "data"
-    return processed(project, data, env="base", params=SMALL_DEMO,
-                     ground_truth=pd.read_parquet(data / "01_raw/demo/ground_truth_chunks.parquet"))
+    return processed(
+        project,
+        data,
+        env="base",
+        params=SMALL_DEMO,
+        ground_truth=pd.read_parquet(data / "01_raw/demo/ground_truth_chunks.parquet"),
+    )
 
 
 @pytest.fixture(scope="session")
 def sind_processed(tmp_path_factory, sind_root: Path) -> SimpleNamespace:
     """A project copy on which ``kedro run --env=sind --pipelines=data_processing`` ran on the sample."""
     project = copy_project(tmp_path_factory.mktemp("sind") / "project")
-    kedro(project, "run", "--env=sind", "--pipelines=data_processing", f"--params=raw_dir={sind_root}")
+    kedro(
+        project, "run", "--env=sind", "--pipelines=data_processing", f"--params=raw_dir={sind_root}"
+    )
     return processed(project, project / "data" / "sind", env="sind")

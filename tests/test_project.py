@@ -13,7 +13,16 @@ from kedro.framework.startup import bootstrap_project
 from ped_pipeline.settings import CONFIG_LOADER_ARGS
 
 ROOT = Path(__file__).resolve().parents[1]
-LAYERS = {"raw", "intermediate", "primary", "feature", "model_input", "models", "model_output", "reporting"}
+LAYERS = {
+    "raw",
+    "intermediate",
+    "primary",
+    "feature",
+    "model_input",
+    "models",
+    "model_output",
+    "reporting",
+}
 PIPELINES = {"data_processing", "demo_data", "train", "embed", "cluster", "reachability"}
 
 
@@ -37,9 +46,15 @@ def test_every_persisted_dataset_sits_on_a_layer(catalog_config):
             continue  # MLflow metrics live only in MLflow
         layer = entry.get("metadata", {}).get("kedro-viz", {}).get("layer")
         assert layer in LAYERS, f"{name} has no kedro-viz layer"
-        path = entry.get("filepath") or entry.get("path") or entry.get("dataset", {}).get("filepath", "")
+        path = (
+            entry.get("filepath")
+            or entry.get("path")
+            or entry.get("dataset", {}).get("filepath", "")
+        )
         if path:  # resolved with the base data root
-            assert re.match(r"data/0[1-8]_[a-z_]+/", path + "/"), f"{name} is not below a layer folder: {path}"
+            assert re.match(r"data/0[1-8]_[a-z_]+/", path + "/"), (
+                f"{name} is not below a layer folder: {path}"
+            )
 
 
 def test_architecture_doc_names_every_dataset_and_pipeline(catalog_config):

@@ -20,11 +20,23 @@ def make_tracks(lengths: dict[str, int], recording: str = "A/r") -> pd.DataFrame
     parts = []
     for name, n in lengths.items():
         frame = np.arange(n) + 100
-        parts.append(pd.DataFrame({
-            "intersection": recording.split("/")[0], "recording": recording,
-            "track_id": f"{recording}/{name}", "frame": frame, "t": frame * 0.1001,
-            "x": np.arange(n, dtype=float), "y": 1.0, "vx": 1.0, "vy": 0.5, "ax": 0.0, "ay": 0.0,
-        }))
+        parts.append(
+            pd.DataFrame(
+                {
+                    "intersection": recording.split("/", maxsplit=1)[0],
+                    "recording": recording,
+                    "track_id": f"{recording}/{name}",
+                    "frame": frame,
+                    "t": frame * 0.1001,
+                    "x": np.arange(n, dtype=float),
+                    "y": 1.0,
+                    "vx": 1.0,
+                    "vy": 0.5,
+                    "ax": 0.0,
+                    "ay": 0.0,
+                }
+            )
+        )
     return pd.concat(parts, ignore_index=True)
 
 
@@ -48,7 +60,11 @@ def test_chunks_from_first_sample_padded_and_short_dropped():
     tracks = make_tracks({"P1": 120, "P2": 101, "P3": 50, "P4": 1})
     chunks, report = chunk_tracks(tracks, 50, 2)
     per_track = chunks.drop_duplicates("chunk_id").groupby("track_id").size().to_dict()
-    assert per_track == {"A/r/P1": 3, "A/r/P2": 2, "A/r/P3": 1}  # P2's 101st row and P4 are too short
+    assert per_track == {
+        "A/r/P1": 3,
+        "A/r/P2": 2,
+        "A/r/P3": 1,
+    }  # P2's 101st row and P4 are too short
     assert report["short_chunks_dropped"] == 2 and report["rows_in_dropped_chunks"] == 2
     assert report["full_chunks"] == 5 and report["padded_chunks"] == 1
     assert (chunks.groupby("chunk_id").size() == 50).all()
@@ -71,16 +87,29 @@ def test_chunk_tensor_keeps_chunk_order():
         chunk_tensor(chunks.iloc[:0])
 
 
-@pytest.mark.parametrize(("n", "expected"), [(1, [1, 0, 0]), (2, [2, 0, 0]), (3, [2, 1, 0]),
-                                             (5, [4, 1, 0]), (10, [7, 2, 1]), (49, [34, 10, 5])])
+@pytest.mark.parametrize(
+    ("n", "expected"),
+    [
+        (1, [1, 0, 0]),
+        (2, [2, 0, 0]),
+        (3, [2, 1, 0]),
+        (5, [4, 1, 0]),
+        (10, [7, 2, 1]),
+        (49, [34, 10, 5]),
+    ],
+)
 def test_split_counts_rounding(n, expected):
     assert split_counts(n, [0.7, 0.2, 0.1]).tolist() == expected
 
 
 def test_split_by_track_stratified_seeded_and_holdouts():
-    tracks = pd.concat([make_tracks({f"P{i}": 3 for i in range(20)}, "A/r1"),
-                        make_tracks({f"P{i}": 3 for i in range(10)}, "B/r2"),
-                        make_tracks({"P0": 3}, "C/held")])
+    tracks = pd.concat(
+        [
+            make_tracks({f"P{i}": 3 for i in range(20)}, "A/r1"),
+            make_tracks({f"P{i}": 3 for i in range(10)}, "B/r2"),
+            make_tracks({"P0": 3}, "C/held"),
+        ]
+    )
     fractions = {"train": 0.7, "validation": 0.2, "test": 0.1}
     split = split_tracks(tracks, fractions, seed=1, test_recordings=["C/*"])
     assert split["track_id"].is_unique and len(split) == 31
@@ -94,6 +123,8 @@ def test_split_by_track_stratified_seeded_and_holdouts():
     assert not split["split"].equals(other["split"])
     # A recording's split does not depend on the other recordings.
     alone = split_tracks(tracks[tracks["recording"] == "B/r2"], fractions, seed=1)
-    assert alone.set_index("track_id")["split"].equals(split[split["recording"] == "B/r2"].set_index("track_id")["split"])
+    assert alone.set_index("track_id")["split"].equals(
+        split[split["recording"] == "B/r2"].set_index("track_id")["split"]
+    )
     with pytest.raises(ValueError, match="sum to 1"):
         split_tracks(tracks, {"train": 0.7, "validation": 0.2, "test": 0.2}, seed=1)

@@ -15,7 +15,8 @@ HEADER = "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,ax,ay"
 
 def sind_text(rows: list[tuple]) -> str:
     lines = [HEADER] + [
-        f"{tid},{f},{f * 100.1001},pedestrian,{x},{y},{vx},{vy},0.0,0.0" for tid, f, x, y, vx, vy in rows
+        f"{tid},{f},{f * 100.1001},pedestrian,{x},{y},{vx},{vy},0.0,0.0"
+        for tid, f, x, y, vx, vy in rows
     ]
     return "\n".join(lines) + "\n"
 
@@ -55,9 +56,21 @@ def test_frame_gap_splits_a_track_into_parts():
 @pytest.mark.parametrize(
     ("mutate", "reason", "line"),
     [
-        (lambda rows: rows.__setitem__(2, rows[2].replace(",0.1,", ",abc,", 1)), "non-numeric vy", 3),
-        (lambda rows: rows.__setitem__(3, rows[3].replace(",0.1,", ",nan,", 1)), "NaN or inf in vy", 4),
-        (lambda rows: rows.__setitem__(1, rows[1].replace(",0.1,", ",inf,", 1)), "NaN or inf in vy", 2),
+        (
+            lambda rows: rows.__setitem__(2, rows[2].replace(",0.1,", ",abc,", 1)),
+            "non-numeric vy",
+            3,
+        ),
+        (
+            lambda rows: rows.__setitem__(3, rows[3].replace(",0.1,", ",nan,", 1)),
+            "NaN or inf in vy",
+            4,
+        ),
+        (
+            lambda rows: rows.__setitem__(1, rows[1].replace(",0.1,", ",inf,", 1)),
+            "NaN or inf in vy",
+            2,
+        ),
         (lambda rows: rows.insert(3, rows[2]), "duplicate (track, frame) row", 4),
     ],
     ids=["non-numeric", "nan", "inf", "duplicate"],
@@ -67,9 +80,13 @@ def test_bad_rows_are_quarantined_with_file_row_and_reason(mutate, reason, line)
     mutate(rows)
     text = "\n".join(rows)
     tracks, quarantine, _ = ingest({"A/r": text})
-    assert quarantine[["file", "row", "reason"]].values.tolist() == [["A/r/Ped_smoothed_tracks.csv", line, reason]]
+    assert quarantine[["file", "row", "reason"]].values.tolist() == [
+        ["A/r/Ped_smoothed_tracks.csv", line, reason]
+    ]
     assert len(tracks) + len(quarantine) == len(rows) - 1  # every data row is kept or quarantined
-    with pytest.raises(InputDataError, match=re.escape(f"A/r/Ped_smoothed_tracks.csv, row {line}: {reason}")):
+    with pytest.raises(
+        InputDataError, match=re.escape(f"A/r/Ped_smoothed_tracks.csv, row {line}: {reason}")
+    ):
         ingest({"A/r": text}, strict=True)
 
 
@@ -79,7 +96,9 @@ def test_non_increasing_timestamp_is_quarantined():
     fields[2] = "1.0"  # line 5 (frame 3) stamped before frame 2
     rows[4] = ",".join(fields)
     tracks, quarantine, _ = ingest({"A/r": "\n".join(rows)})
-    assert quarantine[["row", "reason"]].values.tolist() == [[5, "non-increasing timestamp within its track"]]
+    assert quarantine[["row", "reason"]].values.tolist() == [
+        [5, "non-increasing timestamp within its track"]
+    ]
     assert 3 not in tracks["frame"].tolist()
 
 
@@ -121,8 +140,12 @@ def test_xy_format_resampled_differentiated_and_split_at_gap():
     # 2.5 frames per second; agent 7 walks 1.2 m/s along x, with a gap of 2 s after frame 20.
     frames = np.r_[0:21, 26:41]
     t = frames / 2.5
-    lines = ["frame agent x y"] + [f"{f} 7 {1.2 * s:.6f} {0.5:.6f}" for f, s in zip(frames, t, strict=True)]
-    tracks, quarantine, report = ingest({"eth/seq": "\n".join(lines)}, raw_format="xy", frame_rate=2.5)
+    lines = ["frame agent x y"] + [
+        f"{f} 7 {1.2 * s:.6f} {0.5:.6f}" for f, s in zip(frames, t, strict=True)
+    ]
+    tracks, quarantine, report = ingest(
+        {"eth/seq": "\n".join(lines)}, raw_format="xy", frame_rate=2.5
+    )
     assert quarantine.empty
     assert report["eth/seq"]["gap_splits"] == 1
     parts = tracks.groupby("track_id")
@@ -144,8 +167,9 @@ def test_xy_comma_separated_without_header():
 
 
 def test_xy_with_too_few_columns_is_quarantined():
-    tracks, quarantine, _ = ingest({"bad": "1 2 3\n4 5 6\n", "good": "0 1 0 0\n1 1 0.1 0\n"},
-                                   raw_format="xy", frame_rate=10)
+    tracks, quarantine, _ = ingest(
+        {"bad": "1 2 3\n4 5 6\n", "good": "0 1 0 0\n1 1 0.1 0\n"}, raw_format="xy", frame_rate=10
+    )
     assert quarantine["reason"].str.startswith("missing columns").tolist() == [True]
     assert tracks["recording"].unique().tolist() == ["good"]
 

@@ -22,16 +22,22 @@ class RecordingsDataset(AbstractDataset[dict[str, pd.DataFrame], dict[str, Calla
     recordings behind; saving an empty dict touches nothing.
     """
 
-    def __init__(self, path: str, filename_suffix: str = "Ped_smoothed_tracks.csv",
-                 metadata: dict[str, Any] | None = None):
+    def __init__(
+        self,
+        path: str,
+        filename_suffix: str = "Ped_smoothed_tracks.csv",
+        metadata: dict[str, Any] | None = None,
+    ):
         self._path = Path(path)
         self._suffix = filename_suffix
         self.metadata = metadata
 
     def _found(self) -> dict[str, Path]:
         names = sorted(
-            p for p in self._path.rglob(f"*{self._suffix}")
-            if p.is_file() and not any(part.startswith(".") for part in p.relative_to(self._path).parts)
+            p
+            for p in self._path.rglob(f"*{self._suffix}")
+            if p.is_file()
+            and not any(part.startswith(".") for part in p.relative_to(self._path).parts)
         )
         return {self._key(p): p for p in names}
 

@@ -12,7 +12,19 @@ from ped_pipeline.trajectories.ingest import (
 from ped_pipeline.trajectories.split import SPLITS, split_counts, split_report, split_tracks
 
 __all__ = [
-    "CHUNK_COLUMNS", "DT", "FEATURES", "SPLITS", "TRACK_COLUMNS", "InputDataError", "chunk_tensor",
-    "chunk_tracks", "drop_stationary", "ingest_recordings", "intersection_of", "split_counts",
-    "split_report", "split_tracks", "stationary_tracks",
+    "CHUNK_COLUMNS",
+    "DT",
+    "FEATURES",
+    "SPLITS",
+    "TRACK_COLUMNS",
+    "InputDataError",
+    "chunk_tensor",
+    "chunk_tracks",
+    "drop_stationary",
+    "ingest_recordings",
+    "intersection_of",
+    "split_counts",
+    "split_report",
+    "split_tracks",
+    "stationary_tracks",
 ]

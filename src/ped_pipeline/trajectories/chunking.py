@@ -7,21 +7,32 @@ import pandas as pd
 
 FEATURES = ("x", "y", "vx", "vy", "ax", "ay")
 CHUNK_COLUMNS = (
-    "chunk_id", "intersection", "recording", "track_id", "chunk_index", "step", "frame", "t",
-    *FEATURES, "is_padding",
+    "chunk_id",
+    "intersection",
+    "recording",
+    "track_id",
+    "chunk_index",
+    "step",
+    "frame",
+    "t",
+    *FEATURES,
+    "is_padding",
 )
 
 
-def chunk_tracks(tracks: pd.DataFrame, chunk_length: int = 50,
-                 min_chunk_length: int = 2) -> tuple[pd.DataFrame, dict]:
+def chunk_tracks(
+    tracks: pd.DataFrame, chunk_length: int = 50, min_chunk_length: int = 2
+) -> tuple[pd.DataFrame, dict]:
     """Cut every track from its first sample into chunks of ``chunk_length`` rows.
 
     The last chunk of a track is padded to full length (``is_padding`` True, features 0, frame −1,
     t NaN); a last chunk with fewer than ``min_chunk_length`` real rows is dropped and counted.
     """
     if chunk_length < 1 or min_chunk_length < 1:
-        raise ValueError(f"chunking: chunk_length={chunk_length} and min_chunk_length="
-                         f"{min_chunk_length} must be positive")
+        raise ValueError(
+            f"chunking: chunk_length={chunk_length} and min_chunk_length="
+            f"{min_chunk_length} must be positive"
+        )
     ordered = tracks.sort_values(["track_id", "frame"], kind="stable").reset_index(drop=True)
     row = ordered.groupby("track_id", sort=False).cumcount().to_numpy()
     ordered["chunk_index"] = row // chunk_length
@@ -66,13 +77,20 @@ def chunk_tensor(chunks: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np.ndarr
     """
     if chunks.empty:
         raise ValueError("chunk_tensor: the chunks table is empty")
-    ordered = chunks if _is_grouped(chunks) else chunks.sort_values(
-        ["track_id", "chunk_index", "step"], kind="stable")
+    ordered = (
+        chunks
+        if _is_grouped(chunks)
+        else chunks.sort_values(["track_id", "chunk_index", "step"], kind="stable")
+    )
     length = _length(ordered)
     if len(ordered) % length:
-        raise ValueError(f"chunk_tensor: {len(ordered)} rows are not whole chunks of {length} steps")
+        raise ValueError(
+            f"chunk_tensor: {len(ordered)} rows are not whole chunks of {length} steps"
+        )
     ids = ordered["chunk_id"].to_numpy()[::length]
-    values = ordered[list(FEATURES)].to_numpy(dtype=np.float64).reshape(len(ids), length, len(FEATURES))
+    values = (
+        ordered[list(FEATURES)].to_numpy(dtype=np.float64).reshape(len(ids), length, len(FEATURES))
+    )
     padding = ordered["is_padding"].to_numpy(dtype=bool).reshape(len(ids), length)
     return ids, values, padding
 

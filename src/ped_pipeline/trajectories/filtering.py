@@ -8,8 +8,9 @@ import pandas as pd
 STATIONARY_RULES = ("both", "either")
 
 
-def stationary_tracks(tracks: pd.DataFrame, rule: str = "both",
-                      max_speed_below: float | None = None) -> pd.Series:
+def stationary_tracks(
+    tracks: pd.DataFrame, rule: str = "both", max_speed_below: float | None = None
+) -> pd.Series:
     """Boolean per track_id: True for a track to drop.
 
     ``both`` (the paper's text): every vx and every vy is exactly 0. ``either`` (the reference
@@ -26,8 +27,9 @@ def stationary_tracks(tracks: pd.DataFrame, rule: str = "both",
     return drop
 
 
-def drop_stationary(tracks: pd.DataFrame, rule: str = "both",
-                    max_speed_below: float | None = None) -> tuple[pd.DataFrame, dict]:
+def drop_stationary(
+    tracks: pd.DataFrame, rule: str = "both", max_speed_below: float | None = None
+) -> tuple[pd.DataFrame, dict]:
     """``tracks`` without stationary tracks, and counts of what was dropped."""
     drop = stationary_tracks(tracks, rule, max_speed_below)
     dropped = drop[drop].index

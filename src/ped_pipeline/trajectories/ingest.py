@@ -23,7 +23,17 @@ DT = 0.1001
 SIND_COLUMNS = ("track_id", "frame_id", "timestamp_ms", "x", "y", "vx", "vy", "ax", "ay")
 SIND_NUMERIC = ("frame_id", "timestamp_ms", "x", "y", "vx", "vy", "ax", "ay")
 TRACK_COLUMNS = (
-    "intersection", "recording", "track_id", "frame", "t", "x", "y", "vx", "vy", "ax", "ay",
+    "intersection",
+    "recording",
+    "track_id",
+    "frame",
+    "t",
+    "x",
+    "y",
+    "vx",
+    "vy",
+    "ax",
+    "ay",
 )
 QUARANTINE_COLUMNS = ("recording", "file", "row", "reason")
 
@@ -39,7 +49,9 @@ class Quarantine:
     strict: bool = False
     parts: list[pd.DataFrame] = field(default_factory=list)
 
-    def add(self, recording: str, file: str, rows: np.ndarray | None, reason: str | np.ndarray) -> None:
+    def add(
+        self, recording: str, file: str, rows: np.ndarray | None, reason: str | np.ndarray
+    ) -> None:
         """Quarantine ``rows`` (file line numbers; None = the whole file) for ``reason``."""
         line = np.array([pd.NA], dtype=object) if rows is None else np.asarray(rows)
         if len(line) == 0:
@@ -48,26 +60,38 @@ class Quarantine:
         if self.strict:
             where = "" if rows is None else f", row {line[0]}"
             raise InputDataError(f"{file}{where}: {reasons[0]} (set strict=false to quarantine it)")
-        self.parts.append(pd.DataFrame(
-            {"recording": recording, "file": file, "row": pd.array(line, dtype="Int64"), "reason": reasons}
-        ))
+        self.parts.append(
+            pd.DataFrame(
+                {
+                    "recording": recording,
+                    "file": file,
+                    "row": pd.array(line, dtype="Int64"),
+                    "reason": reasons,
+                }
+            )
+        )
 
     def table(self) -> pd.DataFrame:
         if not self.parts:
-            return pd.DataFrame({c: pd.Series(dtype="Int64" if c == "row" else "str") for c in QUARANTINE_COLUMNS})
+            return pd.DataFrame(
+                {c: pd.Series(dtype="Int64" if c == "row" else "str") for c in QUARANTINE_COLUMNS}
+            )
         return pd.concat(self.parts, ignore_index=True)
 
 
 def intersection_of(recording: str, intersections: Mapping[str, Mapping] | None) -> str:
     """The place whose coordinates ``recording`` shares: a conf entry listing it, else its first folder."""
     for name, entry in (intersections or {}).items():
-        if any(fnmatch.fnmatch(recording, pattern) for pattern in (entry or {}).get("recordings", [])):
+        if any(
+            fnmatch.fnmatch(recording, pattern) for pattern in (entry or {}).get("recordings", [])
+        ):
             return name
-    return recording.split("/")[0]
+    return recording.split("/", maxsplit=1)[0]
 
 
-def _read_table(text: str, file: str, recording: str, quarantine: Quarantine,
-                **read_args) -> pd.DataFrame | None:
+def _read_table(
+    text: str, file: str, recording: str, quarantine: Quarantine, **read_args
+) -> pd.DataFrame | None:
     if not text.strip():
         quarantine.add(recording, file, None, "empty file")
         return None
@@ -78,12 +102,20 @@ def _read_table(text: str, file: str, recording: str, quarantine: Quarantine,
         return None
 
 
-def _numeric_rows(frame: pd.DataFrame, columns: tuple[str, ...], lines: np.ndarray, file: str,
-                  recording: str, quarantine: Quarantine) -> pd.DataFrame:
+def _numeric_rows(  # noqa: PLR0917 (private helper; the row context travels together)
+    frame: pd.DataFrame,
+    columns: tuple[str, ...],
+    lines: np.ndarray,
+    file: str,
+    recording: str,
+    quarantine: Quarantine,
+) -> pd.DataFrame:
     """Parse ``columns`` as floats; rows with a non-numeric, NaN or infinite value are quarantined."""
     raw = frame[list(columns)]
     values = raw.apply(pd.to_numeric, errors="coerce")
-    text_nan = raw.apply(lambda c: c.str.strip().str.lower().isin(["nan", "", "inf", "-inf", "+inf"]))
+    text_nan = raw.apply(
+        lambda c: c.str.strip().str.lower().isin(["nan", "", "inf", "-inf", "+inf"])
+    )
     not_numeric = values.isna().to_numpy() & ~text_nan.to_numpy()
     not_finite = ~np.isfinite(values.to_numpy(dtype=float)) & ~not_numeric
     names = np.array(columns)
@@ -102,19 +134,26 @@ def _numeric_rows(frame: pd.DataFrame, columns: tuple[str, ...], lines: np.ndarr
     return out
 
 
-def _drop_duplicates_and_time_reversals(samples: pd.DataFrame, time_column: str, file: str,
-                                        recording: str, quarantine: Quarantine) -> pd.DataFrame:
+def _drop_duplicates_and_time_reversals(
+    samples: pd.DataFrame, time_column: str, file: str, recording: str, quarantine: Quarantine
+) -> pd.DataFrame:
     """Keep the first of duplicate (track, frame) rows and drop rows whose time does not increase."""
     samples = samples.sort_values(["raw_id", "frame", "_line"], kind="stable")
     duplicate = samples.duplicated(["raw_id", "frame"], keep="first").to_numpy()
-    quarantine.add(recording, file, samples["_line"].to_numpy()[duplicate], "duplicate (track, frame) row")
+    quarantine.add(
+        recording, file, samples["_line"].to_numpy()[duplicate], "duplicate (track, frame) row"
+    )
     samples = samples[~duplicate]
     # A time that does not exceed the running maximum of its track is a reversal.
     running_max = samples.groupby("raw_id", sort=False)[time_column].cummax().shift(1)
     same_track = samples["raw_id"].eq(samples["raw_id"].shift(1))
     reversed_time = (same_track & (samples[time_column] <= running_max)).to_numpy()
-    quarantine.add(recording, file, samples["_line"].to_numpy()[reversed_time],
-                   "non-increasing timestamp within its track")
+    quarantine.add(
+        recording,
+        file,
+        samples["_line"].to_numpy()[reversed_time],
+        "non-increasing timestamp within its track",
+    )
     return samples[~reversed_time]
 
 
@@ -131,7 +170,9 @@ def split_at_gaps(samples: pd.DataFrame, max_step: float | pd.Series) -> tuple[p
     return ids, int(gap.sum())
 
 
-def parse_sind(text: str, recording: str, file: str, quarantine: Quarantine) -> tuple[pd.DataFrame, int]:
+def parse_sind(
+    text: str, recording: str, file: str, quarantine: Quarantine
+) -> tuple[pd.DataFrame, int]:
     """One SinD ``Ped_smoothed_tracks.csv`` → samples (raw_id, frame, t, x … ay) and the gap splits."""
     frame = _read_table(text, file, recording, quarantine)
     if frame is None:
@@ -149,7 +190,9 @@ def parse_sind(text: str, recording: str, file: str, quarantine: Quarantine) -> 
     frame = frame.rename(columns={"track_id": "_id"})
     samples = _numeric_rows(frame, SIND_NUMERIC, lines, file, recording, quarantine)
     samples = samples.rename(columns={"frame_id": "frame"})
-    samples = _drop_duplicates_and_time_reversals(samples, "timestamp_ms", file, recording, quarantine)
+    samples = _drop_duplicates_and_time_reversals(
+        samples, "timestamp_ms", file, recording, quarantine
+    )
     samples["t"] = samples.pop("timestamp_ms") / 1000.0
     samples["track_id"], splits = split_at_gaps(samples, 1)
     return samples, splits
@@ -159,8 +202,18 @@ def _looks_numeric(fields: list[str]) -> bool:
     return bool(fields) and all(pd.notna(pd.to_numeric(f, errors="coerce")) for f in fields)
 
 
-def parse_xy(text: str, recording: str, file: str, quarantine: Quarantine, frame_rate: float,
-             dt: float, savgol_window: int, savgol_order: int, gap_factor: float) -> tuple[pd.DataFrame, int]:
+def parse_xy(
+    text: str,
+    recording: str,
+    file: str,
+    quarantine: Quarantine,
+    *,
+    frame_rate: float,
+    dt: float,
+    savgol_window: int,
+    savgol_order: int,
+    gap_factor: float,
+) -> tuple[pd.DataFrame, int]:
     """A text file of ``frame, agent id, x, y`` rows (comma or whitespace separated, header optional).
 
     Each track is resampled onto the global grid t = k·dt by linear interpolation, split where its
@@ -171,13 +224,23 @@ def parse_xy(text: str, recording: str, file: str, quarantine: Quarantine, frame
     comma = "," in first
     fields = [f.strip() for f in (first.split(",") if comma else first.split())]
     header = 0 if fields and not _looks_numeric(fields) else None
-    frame = _read_table(text, file, recording, quarantine, header=header,
-                        **({"sep": ","} if comma else {"sep": r"\s+", "engine": "python"}))
+    frame = _read_table(
+        text,
+        file,
+        recording,
+        quarantine,
+        header=header,
+        **({"sep": ","} if comma else {"sep": r"\s+", "engine": "python"}),
+    )
     if frame is None:
         return pd.DataFrame(), 0
     if frame.shape[1] < 4:
-        quarantine.add(recording, file, None,
-                       f"missing columns: expected frame, agent id, x, y; found {frame.shape[1]} column(s)")
+        quarantine.add(
+            recording,
+            file,
+            None,
+            f"missing columns: expected frame, agent id, x, y; found {frame.shape[1]} column(s)",
+        )
         return pd.DataFrame(), 0
     frame = frame.iloc[:, :4].set_axis(["frame", "_id", "x", "y"], axis=1)
     lines = frame.index.to_numpy() + (2 if header == 0 else 1)
@@ -192,7 +255,9 @@ def parse_xy(text: str, recording: str, file: str, quarantine: Quarantine, frame
     return _resample(samples, dt, savgol_window, savgol_order), splits
 
 
-def _derivatives(position: np.ndarray, dt: float, window: int, order: int) -> tuple[np.ndarray, np.ndarray]:
+def _derivatives(
+    position: np.ndarray, dt: float, window: int, order: int
+) -> tuple[np.ndarray, np.ndarray]:
     n = len(position)
     usable = min(window, n if n % 2 else n - 1)
     if usable <= order:
@@ -215,8 +280,21 @@ def _resample(samples: pd.DataFrame, dt: float, window: int, order: int) -> pd.D
         y = np.interp(grid, t, track["y"].to_numpy())
         vx, ax = _derivatives(x, dt, window, order)
         vy, ay = _derivatives(y, dt, window, order)
-        parts.append(pd.DataFrame({"track_id": track_id, "frame": k, "t": grid, "x": x, "y": y,
-                                   "vx": vx, "vy": vy, "ax": ax, "ay": ay}))
+        parts.append(
+            pd.DataFrame(
+                {
+                    "track_id": track_id,
+                    "frame": k,
+                    "t": grid,
+                    "x": x,
+                    "y": y,
+                    "vx": vx,
+                    "vy": vy,
+                    "ax": ax,
+                    "ay": ay,
+                }
+            )
+        )
     return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
 
 
@@ -253,12 +331,24 @@ def ingest_recordings(
         if raw_format == "sind":
             samples, splits = parse_sind(text, recording, file, quarantine)
         else:
-            samples, splits = parse_xy(text, recording, file, quarantine, frame_rate, dt,
-                                       savgol_window, savgol_order, gap_factor)
+            samples, splits = parse_xy(
+                text,
+                recording,
+                file,
+                quarantine,
+                frame_rate=frame_rate,
+                dt=dt,
+                savgol_window=savgol_window,
+                savgol_order=savgol_order,
+                gap_factor=gap_factor,
+            )
         rows_in_file = max(len(text.splitlines()) - (1 if raw_format == "sind" else 0), 0)
-        report[recording] = {"rows_in_file": rows_in_file, "rows": len(samples),
-                             "tracks": int(samples["track_id"].nunique()) if len(samples) else 0,
-                             "gap_splits": splits}
+        report[recording] = {
+            "rows_in_file": rows_in_file,
+            "rows": len(samples),
+            "tracks": int(samples["track_id"].nunique()) if len(samples) else 0,
+            "gap_splits": splits,
+        }
         if len(samples):
             samples = samples.assign(
                 intersection=intersection_of(recording, intersections),
@@ -267,14 +357,26 @@ def ingest_recordings(
                 frame=samples["frame"].astype(np.int64),
             )
             parts.append(samples[list(TRACK_COLUMNS)])
-        logger.info("ingested %s: %d rows, %d tracks, %d gap splits", recording,
-                    report[recording]["rows"], report[recording]["tracks"], splits)
+        logger.info(
+            "ingested %s: %d rows, %d tracks, %d gap splits",
+            recording,
+            report[recording]["rows"],
+            report[recording]["tracks"],
+            splits,
+        )
     table = quarantine.table()
     if len(table):
-        logger.warning("quarantined %d rows/files (%s)", len(table),
-                       ", ".join(f"{r}: {n}" for r, n in table["reason"].value_counts().items()))
-    tracks = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=list(TRACK_COLUMNS))
+        logger.warning(
+            "quarantined %d rows/files (%s)",
+            len(table),
+            ", ".join(f"{r}: {n}" for r, n in table["reason"].value_counts().items()),
+        )
+    tracks = (
+        pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=list(TRACK_COLUMNS))
+    )
     if tracks.empty:
-        raise InputDataError("no valid sample in any recording; see the quarantine table:\n"
-                             + table.head(20).to_string(index=False))
+        raise InputDataError(
+            "no valid sample in any recording; see the quarantine table:\n"
+            + table.head(20).to_string(index=False)
+        )
     return tracks.reset_index(drop=True), table, report

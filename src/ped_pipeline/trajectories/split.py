@@ -26,8 +26,12 @@ def split_counts(n_tracks: int, fractions: Sequence[float]) -> np.ndarray:
     return counts
 
 
-def split_tracks(tracks: pd.DataFrame, fractions: Mapping[str, float], seed: int,
-                 test_recordings: Sequence[str] = ()) -> pd.DataFrame:
+def split_tracks(
+    tracks: pd.DataFrame,
+    fractions: Mapping[str, float],
+    seed: int,
+    test_recordings: Sequence[str] = (),
+) -> pd.DataFrame:
     """One row per track: intersection, recording, track_id, split.
 
     Each recording's tracks are shuffled with a generator seeded by (seed, recording name), so a
@@ -38,7 +42,9 @@ def split_tracks(tracks: pd.DataFrame, fractions: Mapping[str, float], seed: int
         raise ValueError(f"split.fractions must name exactly {SPLITS}, got {sorted(fractions)}")
     shares = [float(fractions[s]) for s in SPLITS]
     if min(shares) < 0 or not np.isclose(sum(shares), 1.0):
-        raise ValueError(f"split.fractions must be non-negative and sum to 1, got {dict(fractions)}")
+        raise ValueError(
+            f"split.fractions must be non-negative and sum to 1, got {dict(fractions)}"
+        )
     table = tracks.drop_duplicates("track_id")[["intersection", "recording", "track_id"]]
     table = table.sort_values("track_id").reset_index(drop=True)
     split = np.empty(len(table), dtype=object)
@@ -54,15 +60,22 @@ def split_tracks(tracks: pd.DataFrame, fractions: Mapping[str, float], seed: int
 
 def split_report(track_split: pd.DataFrame, chunks: pd.DataFrame) -> dict:
     """Tracks and chunks per split, and the chunk shares (the paper splits 70/20/10 of chunks)."""
-    chunk_split = chunks.drop_duplicates("chunk_id").merge(track_split[["track_id", "split"]], on="track_id")
+    chunk_split = chunks.drop_duplicates("chunk_id").merge(
+        track_split[["track_id", "split"]], on="track_id"
+    )
     tracks_per = track_split["split"].value_counts().reindex(SPLITS, fill_value=0)
     chunks_per = chunk_split["split"].value_counts().reindex(SPLITS, fill_value=0)
     return {
         "tracks": {s: int(tracks_per[s]) for s in SPLITS},
         "chunks": {s: int(chunks_per[s]) for s in SPLITS},
-        "chunk_share": {s: round(float(chunks_per[s] / max(chunks_per.sum(), 1)), 4) for s in SPLITS},
+        "chunk_share": {
+            s: round(float(chunks_per[s] / max(chunks_per.sum(), 1)), 4) for s in SPLITS
+        },
         "tracks_per_recording": {
-            str(r): {s: int(n) for s, n in g["split"].value_counts().reindex(SPLITS, fill_value=0).items()}
+            str(r): {
+                s: int(n)
+                for s, n in g["split"].value_counts().reindex(SPLITS, fill_value=0).items()
+            }
             for r, g in track_split.groupby("recording")
         },
     }

@@ -21,6 +21,7 @@ from ped_pipeline.pipelines.demo_data.nodes import (
     demo_recordings,
     generate_demo_data,
 )
+from ped_pipeline.selection import regions
 from ped_pipeline.settings import CONFIG_LOADER_ARGS
 
 PROJECT = Path(__file__).resolve().parents[3]
@@ -152,11 +153,10 @@ def test_demo_ingested_by_data_processing_gives_the_expected_chunks(tmp_path, mo
 
 
 def test_written_regions_file_is_accepted_by_the_oracles_loader(tmp_path, monkeypatch):
-    regions = pytest.importorskip("ped_pipeline.selection.regions")
     monkeypatch.chdir(tmp_path)
     run(create_pipeline())
-    params, _ = project_config()
-    path = params["intersections"]["Demo"]["regions"]  # the lead's mapping names the demo's file
+    _, catalog = project_config()
+    path = catalog["demo_regions"]["filepath"]
     loaded = regions.Regions.from_geojson(regions.load_regions(tmp_path / path))
     assert sorted(loaded.arms) == ["E", "N", "S", "W"]
 

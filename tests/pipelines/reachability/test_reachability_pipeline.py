@@ -17,9 +17,15 @@ from ped_pipeline.selection.evaluate import SelectionSettings
 from ped_pipeline.trajectories import chunk_tracks, drop_stationary, ingest_recordings, split_tracks
 
 ROOT = Path(__file__).resolve().parents[3]
-CLUSTER_METHOD_INPUTS = ("embeddings", "raw_feature_standardiser", "raw_cluster_index",
-                         "transformer_cluster_index", "params:cluster", "params:train",
-                         "params:evaluation")
+CLUSTER_METHOD_INPUTS = (
+    "embeddings",
+    "raw_feature_standardiser",
+    "raw_cluster_index",
+    "transformer_cluster_index",
+    "params:cluster",
+    "params:train",
+    "params:evaluation",
+)
 SIND = (ROOT / ".." / "shared" / "sind").resolve()
 
 
@@ -66,8 +72,12 @@ def cv_run():
         "Chongqing": {"map": "Chongqing/NR_ll2.osm"},
         "Tianjin": {"map": "Tianjin/mapfile-Tianjin.osm"},
     }
-    params = _params(cv_folds=10, intersections=["Changchun", "Chongqing"], n_jobs=2,
-                     methods=["baseline", "labeling", "physics"])
+    params = _params(
+        cv_folds=10,
+        intersections=["Changchun", "Chongqing"],
+        n_jobs=2,
+        methods=["baseline", "labeling", "physics"],
+    )
     catalog = DataCatalog(
         {
             "tracks": MemoryDataset(tracks),

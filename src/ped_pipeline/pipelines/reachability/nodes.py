@@ -29,8 +29,9 @@ from ped_pipeline.selection.regions import (
 logger = logging.getLogger(__name__)
 
 
-def build_intersection_regions(intersections: dict | None, raw_dir: str, parameters: dict,
-                               demo_regions: dict) -> dict:
+def build_intersection_regions(
+    intersections: dict | None, raw_dir: str, parameters: dict, demo_regions: dict
+) -> dict:
     """``intersections`` parameter and the demo's regions → {intersection: regions FeatureCollection}.
 
     Map paths are relative to ``raw_dir``, regions files to the project root (the working

@@ -18,7 +18,12 @@ def create_pipeline(**kwargs) -> Pipeline:
         [
             Node(
                 build_intersection_regions,
-                inputs=["params:intersections", "params:raw_dir", "params:reachability", "demo_regions"],
+                inputs=[
+                    "params:intersections",
+                    "params:raw_dir",
+                    "params:reachability",
+                    "demo_regions",
+                ],
                 outputs="intersection_regions",
                 name="build_intersection_regions_node",
             ),
