@@ -72,10 +72,10 @@ def load_recording(path: Path) -> Recording:
 
 @pytest.fixture(scope="session")
 def sind() -> dict[str, Recording]:
-    """The two SinD sample recordings with Pedestrian tracks (skips when ../shared is absent)."""
+    """The two SinD sample recordings with Pedestrian tracks (fails when ../shared is absent)."""
     missing = [str(p) for p in RECORDINGS.values() if not p.is_file()]
     if missing:
-        pytest.skip(f"SinD sample not found: {missing}")
+        pytest.fail(f"SinD sample not found: {missing}")
     return {name: load_recording(path) for name, path in RECORDINGS.items()}
 
 

@@ -210,7 +210,6 @@ def test_containment_matches_lp_feasibility(rng, kind):
 
 
 def test_patch_is_the_exact_polygon(rng):
-    pytest.importorskip("matplotlib")
     z = random_zonotope(rng, 5)
     patch = z.patch(alpha=0.3)
     np.testing.assert_allclose(patch.get_xy()[:-1], z.vertices())
