@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import copy
 import itertools
 
 import numpy as np
 import pytest
 import shapely
 
-from ped_pipeline.demo import ARMS, Geometry, region_shapes, regions_geojson, validate_regions
+from ped_pipeline.demo import ARMS, Geometry, region_shapes, regions_geojson
 from ped_pipeline.demo.intersection import REGION_KINDS, rotate_quarter, to_world
+from ped_pipeline.selection.regions import RegionsError, validate_regions
 
 
 @pytest.fixture(scope="module")
@@ -18,7 +20,7 @@ def regions() -> dict:
 
 
 def test_regions_validate_against_the_schema(regions):
-    assert validate_regions(regions) == []
+    assert validate_regions(regions, "demo") == regions
     assert regions["properties"]["center"] == [50.0, 40.0]
     kinds = {f["properties"]["region"] for f in regions["features"]}
     assert kinds == set(REGION_KINDS)
@@ -30,33 +32,27 @@ def test_regions_validate_against_the_schema(regions):
     assert arms == sorted(ARMS)
 
 
-def test_schema_check_reports_what_is_wrong(regions):
-    broken = {
-        **regions,
-        "properties": {},
-        "features": [
-            {
-                "type": "Feature",
-                "properties": {"region": "zebra"},
-                "geometry": regions["features"][0]["geometry"],
-            },
-            {
-                "type": "Feature",
-                "properties": {"region": "crosswalk"},
-                "geometry": regions["features"][0]["geometry"],
-            },
-            {
-                "type": "Feature",
-                "properties": {"region": "road"},
-                "geometry": {"type": "Point", "coordinates": [0, 0]},
-            },
-        ],
-    }
-    problems = validate_regions(broken)
-    assert "properties.center is not [x, y]" in problems
-    assert any("'zebra'" in p for p in problems)
-    assert any("crosswalk without arm" in p for p in problems)
-    assert any("not a Polygon" in p for p in problems)
+@pytest.mark.parametrize(
+    ("defect", "message"),
+    [
+        (lambda r: r.update(properties={}), "properties.center must be"),
+        (lambda r: r["features"][0]["properties"].update(region="zebra"), "got 'zebra'"),
+        (
+            lambda r: r["features"][0]["properties"].update(region="crosswalk", arm=None),
+            "needs properties.arm",
+        ),
+        (
+            lambda r: r["features"][0].update(geometry={"type": "Point", "coordinates": [0, 0]}),
+            "Polygon or MultiPolygon",
+        ),
+    ],
+    ids=["center", "region", "arm", "geometry"],
+)
+def test_schema_check_reports_what_is_wrong(regions, defect, message):
+    broken = copy.deepcopy(regions)
+    defect(broken)
+    with pytest.raises(RegionsError, match=message):
+        validate_regions(broken, "demo")
 
 
 def test_regions_do_not_overlap_and_crosswalks_sit_on_their_arms(regions):

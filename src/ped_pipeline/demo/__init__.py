@@ -20,7 +20,6 @@ from ped_pipeline.demo.intersection import (
     Geometry,
     region_shapes,
     regions_geojson,
-    validate_regions,
 )
 from ped_pipeline.demo.lights import DT, SignalPlan
 
@@ -43,5 +42,4 @@ __all__ = [
     "generate_demo",
     "region_shapes",
     "regions_geojson",
-    "validate_regions",
 ]

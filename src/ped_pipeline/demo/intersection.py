@@ -156,38 +156,3 @@ def region_shapes(regions: dict) -> dict[str, shapely.Geometry]:
         if "arm" in feature["properties"]:
             shapes.setdefault(f"{kind}:{feature['properties']['arm']}", []).append(shape)
     return {key: shapely.union_all(parts) for key, parts in shapes.items()}
-
-
-def validate_regions(regions: dict) -> list[str]:
-    """Problems of a regions FeatureCollection against METHOD.md §8's schema (empty: valid)."""
-    problems = []
-    if regions.get("type") != "FeatureCollection":
-        problems.append("type is not FeatureCollection")
-    center = regions.get("properties", {}).get("center")
-    if not (
-        isinstance(center, list)
-        and len(center) == 2
-        and all(isinstance(c, int | float) for c in center)
-    ):
-        problems.append("properties.center is not [x, y]")
-    features = regions.get("features")
-    if not isinstance(features, list) or not features:
-        return [*problems, "no features"]
-    for i, feature in enumerate(features):
-        properties = feature.get("properties") or {}
-        geometry = feature.get("geometry") or {}
-        if feature.get("type") != "Feature":
-            problems.append(f"feature {i}: type is not Feature")
-        if geometry.get("type") not in ("Polygon", "MultiPolygon"):
-            problems.append(f"feature {i}: geometry is not a Polygon or MultiPolygon")
-            continue
-        if properties.get("region") not in REGION_KINDS:
-            problems.append(
-                f"feature {i}: region {properties.get('region')!r} not in {REGION_KINDS}"
-            )
-        if properties.get("region") == "crosswalk" and properties.get("arm") not in ARMS:
-            problems.append(f"feature {i}: crosswalk without arm in {ARMS}")
-        shape = shapely.geometry.shape(geometry)
-        if not shape.is_valid or shape.area <= 0:
-            problems.append(f"feature {i}: invalid or empty polygon")
-    return problems

@@ -13,7 +13,7 @@ from kedro.config import OmegaConfigLoader
 from kedro.io import DataCatalog
 from kedro.runner import SequentialRunner
 
-from ped_pipeline.demo import DemoConfig, validate_regions
+from ped_pipeline.demo import DemoConfig
 from ped_pipeline.pipelines.demo_data import create_pipeline
 from ped_pipeline.pipelines.demo_data.nodes import (
     SIND_COLUMNS,
@@ -111,9 +111,9 @@ def test_recordings_are_skipped_with_one_log_line_when_raw_dir_is_elsewhere(smal
 
 
 def test_generator_node_gives_lights_per_recording_and_valid_regions():
-    tracks, lights, regions = generate_demo_data({**SMALL, "output_dir": "unused"})
+    tracks, lights, demo_regions = generate_demo_data({**SMALL, "output_dir": "unused"})
     assert sorted(lights) == sorted(tracks["recording"].unique())
-    assert validate_regions(regions) == []
+    assert regions.validate_regions(demo_regions, "demo") == demo_regions
     with pytest.raises(ValueError, match="unknown parameter"):
         generate_demo_data({**SMALL, "pedestrians": 3})
 
