@@ -111,7 +111,7 @@ def test_sind_environment_end_to_end(sind_processed, sind_root):
     report = json.loads(
         (sind_processed.data_root / "08_reporting" / "data_processing_report.json").read_text()
     )
-    assert report["split"]["tracks"] == split["split"].value_counts().to_dict() | {}
+    assert report["split"]["tracks"] == split["split"].value_counts().to_dict()
 
 
 def test_unseen_recording_and_xy_folder_ingest_without_code_change(
