@@ -1,13 +1,14 @@
 """Encoder speed and memory: training throughput, s/epoch, peak RSS, embedding throughput (JSON out).
 
     python benchmarks/bench_encoder.py [--chunks 5000] [--epochs 3] [--precision float32]
-                                       [--threads N] [--device auto] [--out results.json]
+                                       [--threads N] [--device auto] [--paper] [--out results.json]
 
 The chunks are the real SinD sample (../shared/sind) cut into 50-step chunks and tiled to at
 least ``--chunks``; 80 % train, 20 % validation, as the reference code splits. Throughput counts
 train + validation chunks per second of epoch time, the reference's measure (~2.5-3 s per epoch of
-507 + 127 chunks, ~200 chunks/s, 1.6 GB peak RSS on a 2-core machine). The model is the default one
-(parameters_train.yml: d_model 128, mask channel on); the training settings are the paper's.
+507 + 127 chunks, ~200 chunks/s, 1.6 GB peak RSS on a 2-core machine). The model and the training
+settings are the defaults of conf/base/parameters_train.yml (d_model 128, mask channel on, batch 64,
+dropout 0); ``--paper`` takes the paper's training recipe and model options from conf/paper instead.
 """
 
 from __future__ import annotations
@@ -71,10 +72,15 @@ def main(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument("--device", default="auto")
     parser.add_argument("--embed-batch", type=int, default=256)
+    parser.add_argument("--paper", action="store_true", help="the paper's recipe (conf/paper)")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
 
     params = yaml.safe_load((ROOT / "conf" / "base" / "parameters_train.yml").read_text())["train"]
+    if args.paper:
+        paper = yaml.safe_load((ROOT / "conf" / "paper" / "parameters_train.yml").read_text())
+        for key, value in paper["train"].items():
+            params[key] = {**params[key], **value} if isinstance(value, dict) else value
     model_config = EncoderConfig.from_dict(params["model"])
     masking = MaskingConfig(**params["masking"])
     config = TrainConfig.from_dict(
@@ -141,6 +147,8 @@ def main(argv: list[str] | None = None) -> dict:
         "torch_threads": args.threads or os.cpu_count(),
         "torch": torch.__version__,
         "precision": args.precision,
+        "recipe": "paper" if args.paper else "defaults",
+        "batch_size": config.batch_size,
         "model": model_config.to_dict(),
         "n_parameters": result.model.n_parameters(),
         "chunks": {

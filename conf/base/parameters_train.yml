@@ -1,16 +1,21 @@
 # Trajectory encoder training (docs/encoder.md). Paper values (METHOD.md §3) as defaults, except
-# where docs/encoder.md names a deviation (normalisation, mask channel). Override any of them with
+# where docs/encoder.md names a deviation and its measured reason (normalisation, mask channel, and
+# the training recipe that lets the model beat linear interpolation: marked "paper:" below);
+# --env=paper restores the paper's. Override any of them with
 # kedro run --params=train.max_epochs=2,train.model.d_model=32
 train:
   seed: 42
-  max_epochs: 37            # the paper's chosen model trained 37 epochs
-  batch_size: 256
-  learning_rate: 5.011e-4   # Adam
-  l2_output: 0.05           # L2 on the output layer's weight
+  max_epochs: 50            # paper: 37
+  batch_size: 64            # paper: 256
+  learning_rate: 2.0e-3     # Adam, peak of the schedule; paper: 5.011e-4
+  lr_schedule: cosine       # cosine: linear warm-up, then cosine decay; paper: constant
+  warmup_steps: 100         # optimiser steps of linear warm-up (cosine only)
+  min_lr_ratio: 0.1         # the cosine ends at learning_rate * min_lr_ratio
+  l2_output: 0.0            # L2 on the output layer's weight; paper: 0.05 (on raw units)
   grad_clip: 4.0            # max gradient norm; 0 = no clipping
   patience: 10              # early stopping on the validation loss; 0 = off
   min_delta: 0.0
-  loss: all                 # all: MSE over every non-padded value (paper); masked: hidden values only (Zerveas)
+  loss: masked              # masked: hidden values only (Zerveas); all: every non-padded value (paper)
   device: auto              # auto: CUDA when present, else CPU
   num_threads: null         # torch CPU threads; null = all cores
   deterministic: true       # torch.use_deterministic_algorithms during training
@@ -41,7 +46,8 @@ train:
     n_heads: 8
     n_layers: 3
     d_ff: 512
-    dropout: 0.1
+    dropout: 0.0            # paper: 0.1
     activation: relu        # relu | gelu
-    positional_encoding: learnable  # learnable (U(-0.02, 0.02)) | fixed (sinusoids)
+    positional_encoding: fixed  # fixed (sinusoids) | learnable (U(-0.02, 0.02), paper)
+    scale_input: false      # true: input projection times sqrt(d_model) (paper)
     mask_channel: true      # mask indicator inputs; false = the paper's 602,886 parameters

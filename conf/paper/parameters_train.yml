@@ -1,6 +1,10 @@
 # Paper environment: the paper's encoder and training task (METHOD.md §3).
 train:
   max_epochs: 37
+  batch_size: 256
+  learning_rate: 5.011e-4    # Adam, constant
+  lr_schedule: constant
+  l2_output: 0.05            # L2 on the output layer's weight
   loss: all                  # MSE over every non-padded value
   masking:
     distribution: bernoulli
@@ -18,4 +22,6 @@ train:
   model:
     mask_channel: false      # the paper's 602,886 parameters
     positional_encoding: learnable
+    scale_input: true          # input projection times sqrt(d_model)
+    dropout: 0.1
     activation: relu

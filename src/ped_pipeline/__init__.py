@@ -1,4 +1,3 @@
-"""ped_pipeline
-"""
+"""ped_pipeline"""
 
 __version__ = "0.1"

@@ -63,3 +63,21 @@ def test_learning_check_reports_all_three_and_the_verdicts():
     assert report["interpolation_mse"] < report["chunk_mean_mse"]
     assert set(report["interpolation_mse_per_feature"]) == {"a", "b"}
     assert report["hidden_values"] == int(mask.sum())
+
+
+def test_learning_check_leaves_out_features_hidden_whole_and_counts_them():
+    values = np.zeros((2, 4, 1))
+    values[0] = [[1.0], [2.0], [3.0], [4.0]]
+    values[1, :2] = [[50.0], [60.0]]  # two real steps, then padding
+    padding = np.array([[False] * 4, [False, False, True, True]])
+    mask = np.zeros((2, 4, 1), dtype=bool)
+    mask[0, 1, 0] = True  # interpolation between 1 and 3: exact
+    mask[1, :2, 0] = True  # every real value of the short chunk hidden: nothing to go on
+    prediction = values.copy()
+    prediction[0, 1, 0] = 2.5  # model error 0.25 on the one scored value
+    prediction[1, :2, 0] = 0.0  # a huge error that must not count
+    report = learning_check(prediction, values, padding, mask)
+    assert (report["hidden_values"], report["scored_values"], report["unscored_values"]) == (3, 1, 2)
+    assert report["model_mse"] == pytest.approx(0.25)
+    assert report["interpolation_mse"] == pytest.approx(0.0)
+    assert report["chunk_mean_mse"] == pytest.approx((8 / 3 - 2.0) ** 2)  # shown: 1, 3, 4

@@ -76,6 +76,12 @@ def test_input_projection_is_scaled_by_sqrt_d_model():
     x = torch.cat([values.masked_fill(mask, 0.0), mask.float()], dim=-1)
     torch.testing.assert_close(seen["input"], model.project_inp(x) * math.sqrt(16))
 
+    unscaled = TrajectoryEncoder(EncoderConfig(**{**TINY.to_dict(), "scale_input": False})).eval()
+    unscaled.load_state_dict(model.state_dict())  # same parameters: scale_input is no size
+    unscaled.pos_enc.register_forward_hook(lambda m, args, out: seen.__setitem__("raw", args[0]))
+    unscaled.encode(values, padding, mask)
+    torch.testing.assert_close(seen["raw"], model.project_inp(x))
+
 
 def test_masked_batchnorm_equals_batchnorm1d_without_padding():
     x = torch.randn(4, 10, 8)

@@ -17,7 +17,12 @@ from ped_pipeline.encoder import (
     reconstruct,
     train_encoder,
 )
-from ped_pipeline.encoder.train import evaluate, resolve_device, squared_error
+from ped_pipeline.encoder.train import (
+    evaluate,
+    learning_rate_at,
+    resolve_device,
+    squared_error,
+)
 from ped_pipeline.masking import MaskingConfig, hardening_schedule, validation_masks
 from ped_pipeline.trajectories import (
     DT,
@@ -214,3 +219,30 @@ def test_learning_check_model_beats_linear_interpolation():
     report = learning_check(prediction, data[2], p_val, masks[0])
     assert report["model_mse"] < 0.8 * report["interpolation_mse"], report
     assert report["model_beats_chunk_mean"]
+
+
+def test_cosine_schedule_warms_up_linearly_then_decays_to_the_floor():
+    config = TrainConfig(
+        learning_rate=1e-3, lr_schedule="cosine", warmup_steps=10, min_lr_ratio=0.1
+    )
+    rates = np.array([learning_rate_at(step, 110, config) for step in range(110)])
+    np.testing.assert_allclose(rates[:10], 1e-4 * np.arange(1, 11))  # 1/10 … 10/10 of the peak
+    assert rates[10] == pytest.approx(1e-3)  # decay starts at the peak
+    assert rates[60] == pytest.approx(1e-4 + 0.5 * 0.9e-3)  # half way: floor + half the range
+    assert np.all(np.diff(rates[10:]) < 0)
+    assert rates[-1] == pytest.approx(1e-4, rel=1e-2)  # ends near learning_rate * min_lr_ratio
+    constant = TrainConfig(learning_rate=1e-3)
+    assert {learning_rate_at(step, 110, constant) for step in range(110)} == {1e-3}
+    with pytest.raises(ValueError, match="lr_schedule='linear'"):
+        TrainConfig(lr_schedule="linear")
+
+
+def test_training_applies_the_schedule_step_by_step(sind_chunks):
+    config = replace(FAST, lr_schedule="cosine", warmup_steps=3, learning_rate=1e-3)
+    result, _ = run(sind_chunks, config)
+    steps_per_epoch = -(-len(sind_chunks[0]) // config.batch_size)  # ceil
+    total = config.max_epochs * steps_per_epoch
+    last_rate_of_epoch = [
+        learning_rate_at(steps_per_epoch * (e + 1) - 1, total, config) for e in (0, 1)
+    ]
+    assert [h["learning_rate"] for h in result.history] == pytest.approx(last_rate_of_epoch)

@@ -71,19 +71,28 @@ def learning_check(
     features: tuple[str, ...] | None = None,
 ) -> dict:
     """Masked-value MSE of the model, of linear interpolation and of the chunk mean, on the same
-    hidden values (overall and per feature), and whether the model beats each baseline."""
+    hidden values (overall and per feature), and whether the model beats each baseline.
+
+    Scored are the hidden values whose chunk shows at least one value of the same feature: where
+    every real value of a feature is hidden (a short chunk masked whole), neither baseline is
+    defined and any fill is a guess. Their count is reported as ``unscored_values``."""
     features = features or tuple(f"f{i}" for i in range(values.shape[-1]))
     fills = {
         "model": prediction,
         "interpolation": interpolation_fill(values, padding, mask),
         "chunk_mean": chunk_mean_fill(values, padding, mask),
     }
+    hidden = mask & ~padding[:, :, None]
+    something_shown = _shown(mask, padding).any(axis=1, keepdims=True)  # (N, 1, F)
+    scored = hidden & something_shown
     report: dict = {
-        "hidden_values": int((mask & ~padding[:, :, None]).sum()),
+        "hidden_values": int(hidden.sum()),
+        "scored_values": int(scored.sum()),
+        "unscored_values": int((hidden & ~something_shown).sum()),
         "chunks": int(len(values)),
     }
     for name, fill in fills.items():
-        overall, per_feature = masked_mse(fill, values, mask, padding)
+        overall, per_feature = masked_mse(fill, values, scored, padding)
         report[f"{name}_mse"] = overall
         report[f"{name}_mse_per_feature"] = dict(zip(features, per_feature, strict=True))
     report["model_beats_interpolation"] = bool(report["model_mse"] < report["interpolation_mse"])

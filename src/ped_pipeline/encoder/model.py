@@ -1,14 +1,16 @@
 """The trajectory encoder: a transformer over 50-step chunks with BatchNorm, as in the paper.
 
 Fragkedaki et al. 2024 (METHOD.md §3) after Zerveas et al. 2021: each step's features are projected
-to d_model and scaled by √d_model, a positional encoding is added, then a stack of post-norm encoder
-layers (self-attention with a key-padding mask → residual → BatchNorm; FFN → residual → BatchNorm).
+to d_model (and scaled by √d_model, ``scale_input``), a positional encoding is added, then a stack of
+post-norm encoder layers (self-attention with a key-padding mask → residual → BatchNorm; FFN →
+residual → BatchNorm).
 ReLU of the last layer is the per-step representation; its mean over the real steps is the chunk
 embedding; ReLU → dropout → Linear gives the reconstruction.
 
 Differences from the reference code, all deliberate: BatchNorm statistics and the pooled embedding
 use only non-padded steps (``MaskedBatchNorm1d``), and an optional mask indicator channel tells the
-model which inputs were hidden (on by default; off gives the paper's 602,886 parameters).
+model which inputs were hidden (on by default; off gives the paper's 602,886 parameters). Without
+√d_model scaling a positional encoding is not drowned by the content (docs/encoder.md, why).
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ class EncoderConfig:
     activation: str = "relu"
     positional_encoding: str = "learnable"
     mask_channel: bool = True  # False = the paper (6 inputs, 602,886 parameters)
+    scale_input: bool = True  # the input projection times √d_model (the paper)
 
     def __post_init__(self) -> None:
         if self.activation not in ACTIVATIONS:
@@ -307,7 +310,9 @@ class TrajectoryEncoder(nn.Module):
         x = values.masked_fill(mask, 0.0)
         if self.config.mask_channel:
             x = torch.cat([x, mask.to(values.dtype)], dim=-1)  # (B, L, 2F)
-        x = self.project_inp(x) * math.sqrt(self.config.d_model)  # (B, L, D)
+        x = self.project_inp(x)  # (B, L, D)
+        if self.config.scale_input:
+            x = x * math.sqrt(self.config.d_model)
         x = self.pos_enc(x)
         for layer in self.layers:
             x = layer(x, src_key_padding_mask=padding)

@@ -30,6 +30,7 @@ logger = logging.getLogger(__name__)
 
 LOSSES = ("all", "masked")
 PRECISIONS = ("float32", "bfloat16")
+LR_SCHEDULES = ("constant", "cosine")
 SECTIONS = ("masking", "normalisation", "model")  # nested in the train parameters, not TrainConfig
 
 
@@ -40,6 +41,9 @@ class TrainConfig:
     max_epochs: int = 37
     batch_size: int = 256
     learning_rate: float = 5.011e-4
+    lr_schedule: str = "constant"  # the paper; "cosine": linear warm-up, then cosine decay
+    warmup_steps: int = 0  # optimiser steps of linear warm-up (cosine only)
+    min_lr_ratio: float = 0.1  # the cosine ends at learning_rate * min_lr_ratio
     l2_output: float = 0.05  # L2 on the output layer's weight (Zerveas' l2_reg)
     grad_clip: float = 4.0  # max gradient norm; 0 = no clipping
     patience: int = 10  # early stopping on the validation loss; 0 = never stop early
@@ -55,6 +59,10 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.loss not in LOSSES:
             raise ValueError(f"train.loss={self.loss!r}: expected one of {LOSSES}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(
+                f"train.lr_schedule={self.lr_schedule!r}: expected one of {LR_SCHEDULES}"
+            )
         if self.precision not in PRECISIONS:
             raise ValueError(f"train.precision={self.precision!r}: expected one of {PRECISIONS}")
         if self.max_epochs < 1 or self.batch_size < 1:
@@ -117,6 +125,18 @@ def seed_everything(seed: int) -> np.random.Generator:
     np.random.seed(seed % 2**32)
     torch.manual_seed(seed)
     return np.random.default_rng(seed)
+
+
+def learning_rate_at(step: int, total_steps: int, config: TrainConfig) -> float:
+    """The learning rate of optimiser step ``step`` (0-based) of ``total_steps`` (nanoGPT's get_lr)."""
+    if config.lr_schedule == "constant":
+        return config.learning_rate
+    if step < config.warmup_steps:
+        return config.learning_rate * (step + 1) / config.warmup_steps
+    decay_steps = max(total_steps - config.warmup_steps, 1)
+    progress = min((step - config.warmup_steps) / decay_steps, 1.0)
+    floor = config.learning_rate * config.min_lr_ratio
+    return floor + 0.5 * (1.0 + math.cos(math.pi * progress)) * (config.learning_rate - floor)
 
 
 def squared_error(
@@ -216,6 +236,8 @@ def train_encoder(
         p_val = torch.from_numpy(np.array(val_padding, dtype=bool)).to(device)
         m_val = torch.from_numpy(np.array(val_masks, dtype=bool)).to(device)
         n_train, n_features = len(train_values), model_config.n_features
+        total_steps = config.max_epochs * math.ceil(n_train / config.batch_size)
+        step = 0
 
         history: list[dict] = []
         best_loss, best_state, best_epoch, bad_epochs, stopped_early = math.inf, None, -1, 0, False
@@ -256,7 +278,10 @@ def train_encoder(
                 loss.backward()
                 if config.grad_clip > 0:
                     torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
+                for group in optimizer.param_groups:
+                    group["lr"] = learning_rate_at(step, total_steps, config)
                 optimizer.step()
+                step += 1
                 total, count = total + sq.item(), count + n.item()
             train_loss = total / count if count else float("nan")
 
@@ -273,6 +298,7 @@ def train_encoder(
             history.append(
                 {
                     **entry,
+                    "learning_rate": optimizer.param_groups[0]["lr"],
                     "train_loss": train_loss,
                     "validation_loss": val_loss,
                     "seconds": time.perf_counter() - started,

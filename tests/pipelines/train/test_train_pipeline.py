@@ -108,7 +108,7 @@ def test_masking_node_gives_fixed_masks_and_the_schedule():
     again, _ = make_masking(validation, PARAMS)
     assert masks.shape == (1, 9, 50, 6) and np.array_equal(masks, again)
     assert not masks[0][validation["padding"]].any()
-    assert len(schedule) == 37 and schedule[10]["ratio"] == pytest.approx(0.15)
+    assert len(schedule) == PARAMS["max_epochs"] and schedule[10]["ratio"] == pytest.approx(0.15)
 
 
 def run_in_memory(
@@ -207,7 +207,9 @@ def test_kedro_run_on_sind_logs_params_losses_model_and_curve(
     assert run.info.status == "FINISHED"
     assert run.data.params["train.model.d_model"] == "32"
     assert run.data.params["train.masking.ratio"] == "0.1"
-    assert run.data.params["train.learning_rate"] == "0.0005011"
+    configured = yaml.safe_load((project / "conf/base/parameters_train.yml").read_text())["train"]
+    assert float(run.data.params["train.learning_rate"]) == configured["learning_rate"]
+    assert run.data.params["train.lr_schedule"] == configured["lr_schedule"]
     for name in ("encoder.train_loss", "encoder.validation_loss"):
         steps = [(m.step, m.value) for m in client.get_metric_history(run.info.run_id, name)]
         assert [s for s, _ in steps] == [0, 1]
@@ -225,3 +227,18 @@ def test_kedro_run_on_sind_logs_params_losses_model_and_curve(
     } <= artifacts
     model_files = {a.path for a in client.list_artifacts(run.info.run_id, "model")}
     assert model_files == {"model/encoder_model.pt", "model/encoder_normalisation.json"}
+
+
+def test_default_demo_run_beats_linear_interpolation(project_copy, run_kedro):
+    """The default run's encoder stages on the default demo, with every default: on the validation
+    chunks' hidden values the model beats linear interpolation, which beats the chunk mean."""
+    run_kedro(
+        project_copy,
+        "run",
+        "--pipelines=demo_data,data_processing,train",
+        "--params=train.progress=false",
+    )
+    check = json.loads((project_copy / "data/08_reporting/learning_check.json").read_text())
+    assert check["hidden_values"] > 5_000, check
+    assert check["model_mse"] < check["interpolation_mse"] < check["chunk_mean_mse"], check
+    assert check["model_beats_interpolation"]

@@ -209,6 +209,7 @@ def plot_training_curve(training_history: dict) -> Figure:
             linewidth=0.8,
             label="masking hardened" if i == 0 else None,
         )
+    ax.set_yscale("log")  # the loss falls by two orders of magnitude; the tail matters
     ax.set_xlabel("epoch")
     ax.set_ylabel(
         f"MSE ({training_history['loss']} non-padded values)"
