@@ -77,7 +77,11 @@ def test_learning_check_leaves_out_features_hidden_whole_and_counts_them():
     prediction[0, 1, 0] = 2.5  # model error 0.25 on the one scored value
     prediction[1, :2, 0] = 0.0  # a huge error that must not count
     report = learning_check(prediction, values, padding, mask)
-    assert (report["hidden_values"], report["scored_values"], report["unscored_values"]) == (3, 1, 2)
+    assert (report["hidden_values"], report["scored_values"], report["unscored_values"]) == (
+        3,
+        1,
+        2,
+    )
     assert report["model_mse"] == pytest.approx(0.25)
     assert report["interpolation_mse"] == pytest.approx(0.0)
     assert report["chunk_mean_mse"] == pytest.approx((8 / 3 - 2.0) ** 2)  # shown: 1, 3, 4
