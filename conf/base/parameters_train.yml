@@ -5,7 +5,7 @@
 # kedro run --params=train.max_epochs=2,train.model.d_model=32
 train:
   seed: 42
-  max_epochs: 50            # paper: 37
+  max_epochs: 60            # paper: 37
   batch_size: 64            # paper: 256
   learning_rate: 2.0e-3     # Adam, peak of the schedule; paper: 5.011e-4
   lr_schedule: cosine       # cosine: linear warm-up, then cosine decay; paper: constant
@@ -13,7 +13,7 @@ train:
   min_lr_ratio: 0.1         # the cosine ends at learning_rate * min_lr_ratio
   l2_output: 0.0            # L2 on the output layer's weight; paper: 0.05 (on raw units)
   grad_clip: 4.0            # max gradient norm; 0 = no clipping
-  patience: 10              # early stopping on the validation loss; 0 = off
+  patience: 0               # early stopping on the validation loss; 0 = off (run the schedule out, keep the best); paper: 10
   min_delta: 0.0
   loss: masked              # masked: hidden values only (Zerveas); all: every non-padded value (paper)
   device: auto              # auto: CUDA when present, else CPU
@@ -30,7 +30,7 @@ train:
     harden: true            # every harden_every epochs: ratio += ratio_step, mean_length += length_step
     harden_every: 10
     ratio_step: 0.05
-    ratio_max: 1.0
+    ratio_max: 0.25         # the paper's 37 epochs never hardened past 0.25; reference code: 1.0
     length_step: 1.0
     length_max: 20.0
     harden_validation: false  # true: the validation task hardens too (reference code)

@@ -1,6 +1,7 @@
 # Paper environment: the paper's encoder and training task (METHOD.md §3).
 train:
   max_epochs: 37
+  patience: 10               # early stopping on the validation loss
   batch_size: 256
   learning_rate: 5.011e-4    # Adam, constant
   lr_schedule: constant
@@ -13,6 +14,7 @@ train:
     harden: true             # r += 0.05, l_m += 1 every 10 epochs
     harden_every: 10
     ratio_step: 0.05
+    ratio_max: 1.0             # the reference code's cap
     length_step: 1.0
     length_max: 20.0
     harden_validation: true  # the reference code hardens the validation task too
