@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -235,6 +236,8 @@ def test_cosine_schedule_warms_up_linearly_then_decays_to_the_floor():
     assert {learning_rate_at(step, 110, constant) for step in range(110)} == {1e-3}
     with pytest.raises(ValueError, match="lr_schedule='linear'"):
         TrainConfig(lr_schedule="linear")
+    with pytest.raises(ValueError, match="min_lr_ratio=1.5"):
+        TrainConfig(min_lr_ratio=1.5)
 
 
 def test_training_applies_the_schedule_step_by_step(sind_chunks):
@@ -242,7 +245,14 @@ def test_training_applies_the_schedule_step_by_step(sind_chunks):
     result, _ = run(sind_chunks, config)
     steps_per_epoch = -(-len(sind_chunks[0]) // config.batch_size)  # ceil
     total = config.max_epochs * steps_per_epoch
-    last_rate_of_epoch = [
-        learning_rate_at(steps_per_epoch * (e + 1) - 1, total, config) for e in (0, 1)
-    ]
-    assert [h["learning_rate"] for h in result.history] == pytest.approx(last_rate_of_epoch)
+
+    def expected(step):  # written out here: 3 warm-up steps, then a half-cosine down to 1e-4
+        if step < 3:
+            return 1e-3 * (step + 1) / 3
+        progress = (step - 3) / (total - 3)
+        return 1e-4 + 0.5 * (1 + math.cos(math.pi * progress)) * 9e-4
+
+    epoch_ends = [steps_per_epoch - 1, total - 1]
+    assert [h["learning_rate"] for h in result.history] == pytest.approx(
+        [expected(step) for step in epoch_ends]
+    )

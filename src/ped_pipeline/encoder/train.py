@@ -63,6 +63,11 @@ class TrainConfig:
             raise ValueError(
                 f"train.lr_schedule={self.lr_schedule!r}: expected one of {LR_SCHEDULES}"
             )
+        if self.warmup_steps < 0 or not 0.0 <= self.min_lr_ratio <= 1.0:
+            raise ValueError(
+                f"train.warmup_steps={self.warmup_steps} must be >= 0 and "
+                f"train.min_lr_ratio={self.min_lr_ratio} within [0, 1]"
+            )
         if self.precision not in PRECISIONS:
             raise ValueError(f"train.precision={self.precision!r}: expected one of {PRECISIONS}")
         if self.max_epochs < 1 or self.batch_size < 1:

@@ -169,7 +169,10 @@ def check_learning(
         }
     report["units"] = "normalised" if normalisation["method"] != "none" else "raw"
     logger.info(
-        "learning check (masked-value MSE): model %.4g, interpolation %.4g, chunk mean %.4g",
+        "learning check (masked-value MSE over %d of %d hidden values): model %.4g, "
+        "interpolation %.4g, chunk mean %.4g",
+        report["scored_values"],
+        report["hidden_values"],
         report["model_mse"],
         report["interpolation_mse"],
         report["chunk_mean_mse"],
