@@ -2,6 +2,7 @@
 
 from omegaconf.resolvers import oc
 
+from ped_pipeline.constants import RAW_TRACK_FILE
 from ped_pipeline.hooks.data_root import DataRootHook
 from ped_pipeline.hooks.inputs import InputsHook
 from ped_pipeline.hooks.mlflow_runs import MlflowRunNameHook, MlflowRunRecordHook
@@ -33,10 +34,6 @@ HOOKS = (
     DataRootHook(),  # called after InputsHook, before kedro-mlflow opens the run
     InputsHook(),  # last registered, so first called: no run opens when an input is missing
 )
-
-# Where each raw format keeps its tracks: SinD's recording folders hold one such file; every file of
-# an xy folder is a recording.
-RAW_TRACK_FILE = {"sind": "Ped_smoothed_tracks.csv", "xy": ""}
 
 
 def _raw_track_suffix(raw_format: str) -> str:

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ped_pipeline.trajectories import DT  # SinD sample period
+from ped_pipeline.constants import DT  # SinD sample period
 
 from .zonotope import SortedSupport2D, Zonotope, area_2d, gauge_2d, reduce_girard, stack_2d
 

@@ -35,9 +35,8 @@ from ped_pipeline.evaluation.calibration import calibrate, gauge_table
 from ped_pipeline.evaluation.fold_encoder import EncoderTraining
 from ped_pipeline.evaluation.method_table import ClusterProducts, method_table
 from ped_pipeline.evaluation.settings import EvaluationSettings
+from ped_pipeline.parallel.runtime import ray_session, require_ray
 from ped_pipeline.selection.settings import METHOD_NAMES, PHYSICS, ReachabilityConfig
-
-from .runtime import ray_session, require_ray
 
 SECTIONS = ("train", "cluster", "reachability", "evaluation")
 DISTRIBUTIONS = ("uniform", "loguniform", "choice", "randint")

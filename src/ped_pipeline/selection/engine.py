@@ -201,7 +201,7 @@ def _work(batch: list[tuple[InstanceInfo, np.ndarray, tuple]]) -> list[dict]:
 
 def _ray_work(shared: list, batch: list[tuple[InstanceInfo, np.ndarray, tuple]]) -> list[dict]:
     """A Ray task's batch (``reachability.backend: ray``): the fold's context and selectors come
-    from the object store, fetched once per worker and fold (``scale.ray_map``)."""
+    from the object store, fetched once per worker and fold (``parallel.ray_map``)."""
     import ray
 
     (reference,) = shared
@@ -509,8 +509,8 @@ def run_methods(
         n_jobs = 1 if keep_sets else _n_jobs(settings.n_jobs)  # zonotopes stay in this process
         batches = _batches(tasks, max(1, len(tasks) // (4 * n_jobs)))
         if settings.backend == "ray" and not keep_sets:
-            from ped_pipeline.scale.ray_map import ray_map
-            from ped_pipeline.scale.runtime import ensure_ray
+            from ped_pipeline.parallel.ray_map import ray_map
+            from ped_pipeline.parallel.runtime import ensure_ray
 
             what = "reachability.backend: ray"
             ensure_ray(what, num_cpus=n_jobs)  # a running Ray, RAY_ADDRESS's, or a local one

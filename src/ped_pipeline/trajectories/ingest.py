@@ -24,11 +24,11 @@ import numpy as np
 import pandas as pd
 from scipy.signal import savgol_filter
 
+from ped_pipeline.constants import DT  # re-exported as ped_pipeline.trajectories.DT
 from ped_pipeline.errors import UserError
 
 logger = logging.getLogger(__name__)
 
-DT = 0.1001
 # SinD's Ped_smoothed_tracks.csv layout (the demo writes it too); agent_type may be absent.
 SIND_COLUMNS = (
     "track_id",

@@ -7,7 +7,7 @@ from collections.abc import Callable
 
 import pandas as pd
 
-from ped_pipeline.settings import RAW_TRACK_FILE
+from ped_pipeline.constants import RAW_TRACK_FILE
 from ped_pipeline.trajectories import (
     ChunkingSettings,
     IngestSettings,
