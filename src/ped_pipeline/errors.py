@@ -1,14 +1,18 @@
-"""Errors caused by the user's input or parameters.
+"""Errors caused by the user's input or parameters: plain exceptions (the core imports no click).
 
-A :class:`UserError` is a ``click.ClickException``: Kedro's CLI prints it as one line
-(``Error: <message>``) with a non-zero exit code instead of a traceback. Raise it with a message
-that names the file, row or parameter and says what to do.
+Raise a :class:`UserError` with a message that names the file, row or parameter and says what to do.
+Only the command lines turn it into click's one line ``Error: <message>`` with exit code 1 instead
+of a traceback: Kedro's (``kedro run``, ``ped-pipeline``) through the project's hooks
+(:mod:`ped_pipeline.hooks.user_errors`), and ``ped-pipeline predict`` (:mod:`ped_pipeline.predict.cli`).
 """
 
 from __future__ import annotations
 
-import click
 
-
-class UserError(click.ClickException):
+class UserError(ValueError):
     """A problem the user can fix: bad input data, a bad parameter, a missing dataset."""
+
+    @property
+    def message(self) -> str:
+        """The message, as given (click's ``ClickException.message``, which this error once was)."""
+        return str(self)

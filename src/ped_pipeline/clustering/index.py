@@ -7,14 +7,21 @@ nearest-neighbour distance of the history chunks to the index, because one fixed
 paper's 3) cannot fit two spaces of different scale (docs/method.md §7.4). ``k_nearest`` > 1 gives a
 majority vote of the k nearest chunks instead (ties: the cluster with the nearest member).
 
+On disk an index is two files (:func:`write_index`, :func:`read_index`): Annoy's ``.ann`` and a JSON
+sidecar of the same name with what a query needs (dimension, metric, item → chunk_id and cluster,
+threshold); the Kedro dataset :class:`~ped_pipeline.datasets.annoy_index.AnnoyIndexDataset` and the
+predictor folder (:mod:`ped_pipeline.predict.bundle`) both store it so.
+
 ``exact_neighbours`` is the brute-force numpy reference, computed in blocks of bounded size so that
 no N×N matrix is ever held; ``compare_with_exact`` measures how often Annoy's label agrees with it.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,6 +31,11 @@ METRICS = ("euclidean", "angular", "manhattan")
 THRESHOLD_RULES = ("loo_percentile", "fixed", "none")
 REJECTED = -1  # the cluster of a query beyond the distance threshold (or of an empty index)
 BLOCK_ELEMENTS = 1 << 22  # at most this many query × item distances in memory at once (32 MiB)
+FORMAT_VERSION = 1  # of the sidecar
+
+
+class IndexFileError(ValueError):
+    """An index's files that this code cannot read: another format, or trees and sidecar apart."""
 
 
 @dataclass(frozen=True)
@@ -126,6 +138,40 @@ class ClusterIndex:
             threshold=metadata["threshold"],
             threshold_info=dict(metadata.get("threshold_info", {})),
         )
+
+
+def index_sidecar(path: str | Path) -> Path:
+    """The JSON sidecar of the index whose Annoy file is ``path``."""
+    return Path(path).with_suffix(".json")
+
+
+def write_index(
+    index: ClusterIndex, path: str | Path, sidecar: str | Path, prefault: bool = False
+) -> None:
+    """The Annoy trees to ``path`` and the metadata to ``sidecar`` (given apart, so that a caller
+    can write both to temporary files)."""
+    if not index.annoy.save(str(path), prefault=prefault):
+        raise OSError(f"Annoy could not write {path}")
+    meta = {"format_version": FORMAT_VERSION, **index.metadata()}
+    Path(sidecar).write_text(json.dumps(meta, indent=1))
+
+
+def read_index(path: str | Path, prefault: bool = False) -> ClusterIndex:
+    """The index written by :func:`write_index` to ``path`` and its sidecar (Annoy maps the file:
+    keep it while the index is used)."""
+    sidecar = index_sidecar(path)
+    meta = json.loads(sidecar.read_text())
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise IndexFileError(
+            f"{sidecar}: format_version {meta.get('format_version')!r}, "
+            f"this code reads {FORMAT_VERSION}"
+        )
+    annoy = AnnoyIndex(int(meta["dimension"]), meta["metric"])
+    annoy.load(str(path), prefault=prefault)
+    try:
+        return ClusterIndex.from_metadata(annoy, meta)
+    except ValueError as error:
+        raise IndexFileError(f"{path}: {error}") from error
 
 
 def build_index(

@@ -16,18 +16,20 @@ Catalog::
 
 from __future__ import annotations
 
-import json
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from annoy import AnnoyIndex
 from kedro.io.core import AbstractVersionedDataset, DatasetError, Version
 
-from ped_pipeline.clustering.index import ClusterIndex
+from ped_pipeline.clustering.index import (
+    ClusterIndex,
+    IndexFileError,
+    index_sidecar,
+    read_index,
+    write_index,
+)
 from ped_pipeline.datasets.atomic import replace_atomically
 from ped_pipeline.datasets.stamps import FitStamped
-
-FORMAT_VERSION = 1
 
 
 class AnnoyIndexDataset(FitStamped, AbstractVersionedDataset[ClusterIndex, ClusterIndex]):
@@ -50,7 +52,7 @@ class AnnoyIndexDataset(FitStamped, AbstractVersionedDataset[ClusterIndex, Clust
 
     @staticmethod
     def _sidecar(path: PurePosixPath) -> Path:
-        return Path(str(path)).with_suffix(".json")
+        return index_sidecar(str(path))
 
     def load(self) -> ClusterIndex:
         path = self._get_load_path()
@@ -58,30 +60,25 @@ class AnnoyIndexDataset(FitStamped, AbstractVersionedDataset[ClusterIndex, Clust
         if not Path(str(path)).is_file() or not sidecar.is_file():
             raise DatasetError(f"{self}: expected {path} and {sidecar}")
         self._check_stamp()
-        meta = json.loads(sidecar.read_text())
-        if meta.get("format_version") != FORMAT_VERSION:
-            raise DatasetError(
-                f"{sidecar}: format_version {meta.get('format_version')!r}, "
-                f"this code reads {FORMAT_VERSION}"
-            )
-        annoy = AnnoyIndex(int(meta["dimension"]), meta["metric"])
-        annoy.load(str(path), prefault=self._prefault)
         try:
-            return ClusterIndex.from_metadata(annoy, meta)
-        except ValueError as err:
-            raise DatasetError(f"{self}: {err}") from err
+            return read_index(str(path), prefault=self._prefault)
+        except IndexFileError as error:
+            raise DatasetError(str(error)) from error
 
     def save(self, data: ClusterIndex) -> None:
         if not isinstance(data, ClusterIndex):
             raise DatasetError(f"{self}: expected a ClusterIndex, got {type(data).__name__}")
         path = Path(str(self._get_save_path()))
-        # Annoy keeps its memory map of a loaded file: write to a new name, then replace.
-        with replace_atomically(path) as temporary:
-            if not data.annoy.save(str(temporary), prefault=self._prefault):
-                raise DatasetError(f"{self}: Annoy could not write {temporary}")
-        meta = {"format_version": FORMAT_VERSION, **data.metadata()}
-        with replace_atomically(self._sidecar(PurePosixPath(path.as_posix()))) as temporary:
-            temporary.write_text(json.dumps(meta, indent=1))
+        # Annoy keeps its memory map of a loaded file: write to new names, then replace (the trees
+        # first, then the sidecar).
+        with (
+            replace_atomically(self._sidecar(PurePosixPath(path.as_posix()))) as sidecar,
+            replace_atomically(path) as trees,
+        ):
+            try:
+                write_index(data, trees, sidecar, prefault=self._prefault)
+            except OSError as error:
+                raise DatasetError(f"{self}: {error}") from error
         self._write_stamp(path)
 
     def _exists(self) -> bool:

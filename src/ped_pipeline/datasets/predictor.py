@@ -1,15 +1,15 @@
-"""``PredictorDataset``: a run's predictor folder (``ped_pipeline.predict.bundle``).
+"""``PredictorDataset``: the catalog's handle on a run's predictor folder (``ped_pipeline.predict.bundle``).
 
 Saves a :class:`~ped_pipeline.predict.bundle.PredictorBundle` as one folder (manifest with a
-SHA-256 per file) and loads it as a ready :class:`~ped_pipeline.predict.Predictor`. One folder, so
-that kedro-mlflow can copy it as the one artifact of the run's MLflow model (it copies each
-inference input's ``_filepath``).
+SHA-256 per file, written by :func:`~ped_pipeline.predict.bundle.write_bundle`) and loads it as a
+ready :class:`~ped_pipeline.predict.Predictor`. One folder, so that kedro-mlflow can copy it as the
+one artifact of the run's MLflow model (it copies each inference input's ``_filepath``).
 
 Catalog::
 
     predictor:
       type: ped_pipeline.datasets.predictor.PredictorDataset
-      filepath: data/06_models/predictor
+      filepath: data/07_model_output/predictor
 """
 
 from __future__ import annotations

@@ -16,10 +16,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import click
 import mlflow
 from kedro.framework.hooks import hook_impl
 
+from ped_pipeline.errors import UserError
 from ped_pipeline.selection.settings import method_label
 
 from .mlflow_runs import environment, pipeline_names
@@ -196,8 +196,8 @@ def summary_lines(record: RunRecord, error: BaseException | None = None) -> list
 def reason(error: BaseException) -> str:
     """One line: a :class:`~ped_pipeline.errors.UserError`'s message, else the exception's
     type and the first line of its message."""
-    if isinstance(error, click.ClickException):
-        text = error.format_message()
+    if isinstance(error, UserError):
+        text = error.message
     else:
         text = f"{type(error).__name__}: {error}"
     return text.strip().splitlines()[0] if text.strip() else type(error).__name__

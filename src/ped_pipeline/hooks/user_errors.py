@@ -1,10 +1,15 @@
 """A run that fails on the user's input or parameters ends with one line and a non-zero exit code.
 
 Kedro re-raises whatever a run raised, and an uncaught exception prints a Rich traceback of
-hundreds of lines. :class:`UserErrorHook` wraps ``on_pipeline_error`` (after every other hook,
-kedro-mlflow's FAILED status included): when the failure is a user's problem it logs the full
-traceback to the log file only (logger ``ped_pipeline.traceback``, ``conf/logging.yml``) and raises
-the :class:`~ped_pipeline.errors.UserError`, which Kedro's CLI prints as ``Error: <message>``.
+hundreds of lines. The core raises a plain :class:`~ped_pipeline.errors.UserError` (a
+``ValueError``); :class:`UserErrorHook` turns it into a ``click.ClickException``, which Kedro's CLI
+prints as one line ``Error: <message>`` with exit code 1:
+
+- raised by the project's checks before a run (``after_context_created``, ``before_pipeline_run``:
+  parameter keys, MLflow store, data root, inputs), by wrapping those hooks;
+- raised during the run, by wrapping ``on_pipeline_error`` (after every other hook, kedro-mlflow's
+  FAILED status included): the full traceback goes to the log file only (logger
+  ``ped_pipeline.traceback``, ``conf/logging.yml``).
 
 A user's problem is a ``UserError`` anywhere in the exception's chain, or a dataset that no node of
 this run writes and that exists but cannot be read (a missing one stops the run before it starts:
@@ -19,6 +24,7 @@ import logging
 from collections.abc import Iterator
 from typing import Any
 
+import click
 from kedro.framework.hooks import hook_impl
 from kedro.io import DatasetError
 
@@ -57,16 +63,33 @@ def missing_input_message(dataset: str, error: BaseException) -> str:
     return f"cannot load {dataset}, an input of this run: {innermost_message(error)} — {todo}"
 
 
+def one_line(error: UserError) -> click.ClickException:
+    """What Kedro's CLI prints as ``Error: <message>`` (exit code 1) for ``error``."""
+    return click.ClickException(error.message)
+
+
 class UserErrorHook:
-    """Turns a failed run caused by the user into one line; the traceback goes to the log file."""
+    """Turns a refused or failed run caused by the user into one line; a failed run's traceback goes
+    to the log file."""
+
+    @hook_impl(wrapper=True)
+    def after_context_created(self, context):
+        try:
+            return (yield)
+        except UserError as error:
+            raise one_line(error) from error
 
     def __init__(self) -> None:
         self._inputs: set[str] = set()
         self._loading: str | None = None
 
-    @hook_impl
-    def before_pipeline_run(self, run_params: dict[str, Any], pipeline, catalog) -> None:
+    @hook_impl(wrapper=True)
+    def before_pipeline_run(self, run_params: dict[str, Any], pipeline, catalog):
         self._inputs = set(pipeline.inputs())
+        try:
+            return (yield)
+        except UserError as error:
+            raise one_line(error) from error
 
     @hook_impl
     def before_dataset_loaded(self, dataset_name: str, node) -> None:
@@ -98,4 +121,4 @@ class UserErrorHook:
         if user_error is None:
             return results
         traceback_logger.error("%s", user_error.message, exc_info=error)
-        raise user_error from None  # the traceback is in the log file
+        raise one_line(user_error) from None  # the traceback is in the log file

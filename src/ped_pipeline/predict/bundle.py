@@ -1,7 +1,9 @@
 """What inference needs from a finished run, as one folder (docs/predict.md, "The model folder").
 
-The folder is the one artifact of the MLflow model (kedro-mlflow copies each inference input as
-one file or folder) and what :meth:`Predictor.from_folder` reads::
+Written and read here with plain files, no Kedro (the catalog's ``predictor`` dataset,
+:class:`~ped_pipeline.datasets.predictor.PredictorDataset`, calls :func:`write_bundle`). The folder
+is the one artifact of the MLflow model (kedro-mlflow copies each inference input as one file or
+folder) and what :meth:`Predictor.from_folder` reads::
 
     predictor/
       manifest.json                 format version, SHA-256 of every file below (integrity stamp)
@@ -9,6 +11,8 @@ one file or folder) and what :meth:`Predictor.from_folder` reads::
       encoder.pt, normalisation.json   the encoder and its input normalisation (optional)
       raw_standardiser.json         the raw space's standardiser (optional)
       raw_index.ann/.json, transformer_index.ann/.json   the cluster stage's indexes (optional)
+      *.stamp.json                  fit stamps of encoder.pt and the .ann files (only in folders
+                                    written before the manifest alone checked them; still read)
       history_chunks.parquet        every chunk of the history tracks (train + validation), labelled
       history_embeddings.parquet    their embeddings (optional)
       regions.json                  the intersections' regions
@@ -26,9 +30,9 @@ from typing import Any
 import pandas as pd
 
 from ped_pipeline.clustering import ClusterIndex
-from ped_pipeline.datasets.annoy_index import AnnoyIndexDataset
-from ped_pipeline.datasets.torch_model import TorchModelDataset
+from ped_pipeline.clustering.index import index_sidecar, read_index, write_index
 from ped_pipeline.encoder import TrajectoryEncoder
+from ped_pipeline.encoder.checkpoint import checkpoint_bytes, model_from_bytes
 from ped_pipeline.evaluation.calibration import PREDICTOR_FOLDS
 
 FORMAT_VERSION = 1
@@ -81,13 +85,14 @@ def write_bundle(bundle: PredictorBundle, folder: str | Path) -> Path:
     (root / "regions.json").write_text(json.dumps(bundle.regions))
     bundle.history_chunks.to_parquet(root / "history_chunks.parquet", index=False)
     if bundle.encoder is not None:
-        TorchModelDataset(filepath=str(root / "encoder.pt")).save(bundle.encoder)
+        (root / "encoder.pt").write_bytes(checkpoint_bytes(bundle.encoder))
         (root / "normalisation.json").write_text(json.dumps(bundle.normalisation))
     if bundle.raw_standardiser is not None:
         (root / "raw_standardiser.json").write_text(json.dumps(bundle.raw_standardiser))
     for name, index in (("raw", bundle.raw_index), ("transformer", bundle.transformer_index)):
         if index is not None:
-            AnnoyIndexDataset(str(root / f"{name}_index.ann")).save(index)
+            trees = root / f"{name}_index.ann"
+            write_index(index, trees, index_sidecar(trees))
     if bundle.history_embeddings is not None:
         bundle.history_embeddings.to_parquet(root / "history_embeddings.parquet", index=False)
     if bundle.calibration is not None:
@@ -125,13 +130,11 @@ def read_bundle(folder: str | Path) -> PredictorBundle:
         a_max=float(settings["a_max"]),
         history_chunks=pd.read_parquet(root / "history_chunks.parquet"),
         regions=json.loads((root / "regions.json").read_text()),
-        encoder=optional("encoder.pt", lambda p: TorchModelDataset(filepath=str(p)).load()),
+        encoder=optional("encoder.pt", lambda p: model_from_bytes(p.read_bytes(), str(p))),
         normalisation=optional("normalisation.json", lambda p: json.loads(p.read_text())),
         raw_standardiser=optional("raw_standardiser.json", lambda p: json.loads(p.read_text())),
-        raw_index=optional("raw_index.ann", lambda p: AnnoyIndexDataset(str(p)).load()),
-        transformer_index=optional(
-            "transformer_index.ann", lambda p: AnnoyIndexDataset(str(p)).load()
-        ),
+        raw_index=optional("raw_index.ann", read_index),
+        transformer_index=optional("transformer_index.ann", read_index),
         history_embeddings=optional("history_embeddings.parquet", pd.read_parquet),
         calibration=optional("calibration.parquet", pd.read_parquet),
     )

@@ -1,13 +1,16 @@
 """``ped-pipeline predict``: reachable sets of the pedestrians of a track file (docs/predict.md).
 
-Exit codes: 0 sets written; 1 a problem with the input or the model, said in one line
-(``Error: …``); 2 a wrong command line (click's usage error).
+Exit codes: 0 sets written; 1 a problem with the input or the model (a
+:class:`~ped_pipeline.errors.UserError`), said in one line (``Error: …``); 2 a wrong command line
+(click's usage error).
 """
 
 from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import click
@@ -15,6 +18,15 @@ import click
 from ped_pipeline.errors import UserError
 
 from .observed import read_track_file
+
+
+@contextmanager
+def one_line_errors() -> Iterator[None]:
+    """A :class:`UserError` as click's one line ``Error: <message>`` with exit code 1."""
+    try:
+        yield
+    except UserError as error:
+        raise click.ClickException(error.message) from error
 
 
 def load_predictor(model: str):
@@ -40,7 +52,7 @@ def load_predictor(model: str):
     "--model",
     required=True,
     help="MLflow model URI (runs:/<run_id>/reachable_sets_predictor, models:/<id>, "
-    "models:/<name>/<version>) or a folder (a run's data/06_models/predictor).",
+    "models:/<name>/<version>) or a folder (a run's data/07_model_output/predictor).",
 )
 @click.option(
     "--tracks",
@@ -114,35 +126,36 @@ def predict_command(  # noqa: PLR0913, PLR0917 (one argument per option)
     json_out: Path | None,
 ) -> None:
     """Predict the reachable sets R_1 … R_48 of the pedestrians in TRACKS with a trained run."""
-    from .geojson import write_geojson
+    with one_line_errors():
+        from .geojson import write_geojson
 
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(message)s")
-    observed = read_track_file(
-        tracks,
-        raw_format=raw_format,
-        track_id=track_id,
-        frame_rate=frame_rate,
-        intersection=intersection,
-    )
-    predictor = load_predictor(model)
-    # SinD's intersections share coordinates: a file below an intersection's folder is of it.
-    where = intersection or next(
-        (part for part in tracks.resolve().parts if part in predictor.intersections), None
-    )
-    predictions = predictor.predict(
-        observed, intersection=where, methods=list(methods) or None, level=level
-    )
-    write_geojson(predictions, out)
-    if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps([p.to_dict() for p in predictions]))
-    if plot is not None:
-        from .plot import prediction_figure
+        logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(message)s")
+        observed = read_track_file(
+            tracks,
+            raw_format=raw_format,
+            track_id=track_id,
+            frame_rate=frame_rate,
+            intersection=intersection,
+        )
+        predictor = load_predictor(model)
+        # SinD's intersections share coordinates: a file below an intersection's folder is of it.
+        where = intersection or next(
+            (part for part in tracks.resolve().parts if part in predictor.intersections), None
+        )
+        predictions = predictor.predict(
+            observed, intersection=where, methods=list(methods) or None, level=level
+        )
+        write_geojson(predictions, out)
+        if json_out is not None:
+            json_out.parent.mkdir(parents=True, exist_ok=True)
+            json_out.write_text(json.dumps([p.to_dict() for p in predictions]))
+        if plot is not None:
+            from .plot import prediction_figure
 
-        plot.parent.mkdir(parents=True, exist_ok=True)
-        prediction_figure(observed, predictions, predictor.regions).savefig(plot, dpi=110)
-    calibration = predictions[0].calibration if predictions else ""
-    click.echo(
-        f"{len(observed)} pedestrian(s) × {len(predictions) // max(1, len(observed))} method(s), "
-        f"{calibration}: {out}" + (f", {plot}" if plot else "")
-    )
+            plot.parent.mkdir(parents=True, exist_ok=True)
+            prediction_figure(observed, predictions, predictor.regions).savefig(plot, dpi=110)
+        calibration = predictions[0].calibration if predictions else ""
+        click.echo(
+            f"{len(observed)} pedestrian(s) × {len(predictions) // max(1, len(observed))} method(s), "
+            f"{calibration}: {out}" + (f", {plot}" if plot else "")
+        )

@@ -146,7 +146,7 @@ class Predictor:
 
     @classmethod
     def from_folder(cls, folder: str | Path) -> Predictor:
-        """From a predictor folder (``data/06_models/predictor`` of a run, or an MLflow model's
+        """From a predictor folder (``data/07_model_output/predictor`` of a run, or an MLflow model's
         ``artifacts/predictor``), or from a downloaded MLflow model folder (with ``MLmodel``)."""
         root = Path(folder)
         if (root / "MLmodel").is_file():
