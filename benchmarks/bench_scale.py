@@ -94,8 +94,8 @@ def run(args: argparse.Namespace, folder: Path) -> dict:  # noqa: PLR0914
     import yaml
 
     from ped_pipeline.evaluation.fold_encoder import EncoderTraining
-    from ped_pipeline.reachability import ReachabilityOptions
     from ped_pipeline.parallel.runtime import ensure_ray
+    from ped_pipeline.reachability import ReachabilityOptions
     from ped_pipeline.scale.search import TuneSettings, encoder_mse, run_search, search_data
     from ped_pipeline.selection.clusters import cluster_resources
     from ped_pipeline.selection.engine import run_methods

@@ -13,8 +13,8 @@ import yaml
 from ped_pipeline.clustering import chunk_history, fit_raw_space
 from ped_pipeline.datasets.annoy_index import AnnoyIndexDataset
 from ped_pipeline.errors import UserError
-from ped_pipeline.reachability import ReachabilityOptions
 from ped_pipeline.parallel.runtime import require_ray
+from ped_pipeline.reachability import ReachabilityOptions
 from ped_pipeline.selection.clusters import cluster_resources
 from ped_pipeline.selection.engine import run_methods
 from ped_pipeline.selection.instances import build_instances
