@@ -12,7 +12,11 @@ from __future__ import annotations
 class UserError(ValueError):
     """A problem the user can fix: bad input data, a bad parameter, a missing dataset."""
 
+    # ``message`` and ``format_message()`` as click's ``ClickException`` (which this error was) has
+    # them: code and tests that read them keep working.
     @property
     def message(self) -> str:
-        """The message, as given (click's ``ClickException.message``, which this error once was)."""
         return str(self)
+
+    def format_message(self) -> str:
+        return self.message

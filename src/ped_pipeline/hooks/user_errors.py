@@ -72,16 +72,17 @@ class UserErrorHook:
     """Turns a refused or failed run caused by the user into one line; a failed run's traceback goes
     to the log file."""
 
+    def __init__(self) -> None:
+        self._inputs: set[str] = set()
+        self._loading: str | None = None
+
+    # The checks before a run (parameter keys, MLflow store, data root, inputs) raise in these two.
     @hook_impl(wrapper=True)
     def after_context_created(self, context):
         try:
             return (yield)
         except UserError as error:
             raise one_line(error) from error
-
-    def __init__(self) -> None:
-        self._inputs: set[str] = set()
-        self._loading: str | None = None
 
     @hook_impl(wrapper=True)
     def before_pipeline_run(self, run_params: dict[str, Any], pipeline, catalog):

@@ -1,4 +1,9 @@
-"""Where a project's runs leave the predictor folder: the ``predictor`` dataset of its catalog."""
+"""Where a project's runs leave the predictor folder: the ``predictor`` dataset of its catalog.
+
+The one module of the core that uses Kedro (the project's config loader), and only inside
+:func:`predictor_folder`, which only ``Predictor.from_project`` calls: importing it imports no Kedro
+(the import-linter contract lists this import as its one exception).
+"""
 
 from __future__ import annotations
 
