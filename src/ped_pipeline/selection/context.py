@@ -4,16 +4,19 @@ per-fold ``prepare``)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from ped_pipeline.reachability import ReachabilityOptions
 
 from .fallback import Selection
-from .history import HistoryBank
+from .history import HistoryBank, heading
+from .instances import instance_arrays
+from .oracle import UNAVAILABLE
 from .settings import SelectionSettings
 
 
@@ -36,6 +39,37 @@ class InstanceInfo:
     label: str
     heading: float
     v0_sets: np.ndarray | None = None
+
+
+def instance_infos(
+    instances: pd.DataFrame,
+    chunk_values: Mapping[str, np.ndarray],
+    labels: Mapping[str, str],
+    v0_sets: np.ndarray,
+) -> list[InstanceInfo]:
+    """The :class:`InstanceInfo` of every row of an instances table with a ``fold`` column
+    (``chunk_values``: chunk_id → observed chunk (50, 6); ``labels``: chunk_id → oracle label)."""
+    p0, v0, _ = instance_arrays(instances)
+    out = []
+    for i, row in enumerate(instances.itertuples(index=False)):
+        past = chunk_values[row.chunk_id]
+        out.append(
+            InstanceInfo(
+                index=i,
+                instance_id=row.instance_id,
+                chunk_id=row.chunk_id,
+                intersection=row.intersection,
+                track_id=row.track_id,
+                fold=int(row.fold),
+                p0=p0[i],
+                v0=v0[i],
+                past=past,
+                label=labels.get(row.chunk_id, UNAVAILABLE),
+                heading=float(heading(past)),
+                v0_sets=v0_sets[i],
+            )
+        )
+    return out
 
 
 @dataclass

@@ -112,6 +112,19 @@ def instance_arrays(instances: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np
     return p0, v0, truth.astype(np.float64)
 
 
+def observed_chunks(chunks: pd.DataFrame, chunk_ids: Iterable[str]) -> dict[str, np.ndarray]:
+    """chunk_id → its rows (L, 6): x, y, vx, vy, ax, ay, for the chunks ``chunk_ids`` name (L: the
+    chunk length of ``chunks``)."""
+    needed = chunks[chunks["chunk_id"].isin(chunk_ids)].sort_values(
+        ["track_id", "chunk_index", "step"], kind="stable"
+    )
+    length = int(chunks["step"].max()) + 1 if len(chunks) else CHUNK_LENGTH
+    values = (
+        needed[["x", "y", "vx", "vy", "ax", "ay"]].to_numpy(dtype=np.float64).reshape(-1, length, 6)
+    )
+    return dict(zip(needed["chunk_id"].to_numpy()[::length], values, strict=True))
+
+
 def assign_folds(track_ids: Iterable[str], n_folds: int, seed: int) -> pd.Series:
     """Cross-validation folds by track: ``track_id → fold`` (0 … n_folds − 1).
 

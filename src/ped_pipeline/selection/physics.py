@@ -18,13 +18,25 @@ step reaches a target on a calibration set (the validation tracks' instances).
 
 from __future__ import annotations
 
+import logging
 import math
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
+import pandas as pd
 
-from ped_pipeline.reachability import Zonotope
+from ped_pipeline.reachability import ReachabilityOptions, Zonotope
 from ped_pipeline.reachability.zonotope import GAUGE_INSIDE_TOL, area_2d, gauge_2d
 from ped_pipeline.trajectories import DT  # SinD sample period
+
+from .instances import instance_arrays
+
+if TYPE_CHECKING:  # both import this module's constants
+    from .context import InstanceInfo
+    from .settings import SelectionSettings
+
+logger = logging.getLogger(__name__)
 
 PAPER_X0 = ((0.5, 0.0, 0.25), (0.0, 0.5, 0.15))
 PHYSICS_FRAMES = ("axis", "heading")
@@ -195,3 +207,98 @@ def calibrate_a_max(
     turned = _frame_heading(frame, heading)
     need = np.sort(required_a_max(truth_final - p0 - v0 * t, t, x0_generators, turned))
     return float(need[math.ceil(target * len(need)) - 1] * (1 + 1e-9))
+
+
+def sets_velocity(
+    instances: pd.DataFrame,
+    chunk_values: Mapping[str, np.ndarray],
+    settings: SelectionSettings,
+    dt: float,
+) -> np.ndarray:
+    """v₀ (N, 2) of the physics bound and the input anchor (``reachability.v0``): the instances'
+    measured velocity, or the causal backward difference over ``v0_rows`` observed rows."""
+    _, v0, _ = instance_arrays(instances)
+    if settings.v0 == "measured" or len(instances) == 0:
+        return v0
+    past = np.stack([chunk_values[c][:, :2] for c in instances["chunk_id"]])
+    return causal_velocity(past, settings.v0_rows, dt)
+
+
+def resolve_a_max(
+    settings: SelectionSettings,
+    instances: pd.DataFrame,
+    calibration_tracks: set,
+    options: ReachabilityOptions,
+) -> float:
+    """The physics bound's a_max of a fold: ``physics.a_max``, or (``auto``) the smallest that
+    reaches ``physics.target`` at the last step on the calibration tracks' instances."""
+    if settings.a_max != "auto":
+        return float(settings.a_max)
+    cal = instances[instances["track_id"].isin(calibration_tracks)]
+    p0, v0, truth = instance_arrays(cal)
+    a = calibrate_a_max(
+        p0,
+        v0,
+        truth[:, settings.steps - 1],
+        settings.a_max_target,
+        steps=settings.steps,
+        dt=options.dt,
+        x0_generators=np.asarray(options.x0_generators),
+    )
+    logger.info("physics a_max: auto → %.4f m/s² on %d calibration instances", a, len(cal))
+    return a
+
+
+def physics_sets(
+    info: InstanceInfo,
+    a_max: float,
+    steps: int,
+    options: ReachabilityOptions,
+    settings: SelectionSettings,
+) -> list[Zonotope]:
+    """The physics bound's zonotopes R₀ … R_S of one instance (drawn, and the predictor's), with the v₀ and
+    frame of its gauges."""
+    x0 = np.asarray(options.x0_generators, dtype=np.float64)
+    turned = np.array([info.heading]) if settings.physics_frame == "heading" else None
+    generators = physics_generators(
+        steps, a_max, dt=options.dt, x0_generators=x0, heading=turned
+    ).reshape(steps, 2, -1)
+    v0 = info.v0 if info.v0_sets is None else info.v0_sets
+    t = np.arange(1, steps + 1) * options.dt
+    return [Zonotope(info.p0, x0)] + [
+        Zonotope(info.p0 + v0 * tk, g) for tk, g in zip(t, generators, strict=True)
+    ]
+
+
+def fold_bounds(
+    infos: list[InstanceInfo],
+    truth: np.ndarray,
+    a_max: float,
+    options: ReachabilityOptions,
+    settings: SelectionSettings,
+    *,
+    keep_sets: bool,
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, list[Zonotope] | None]]:
+    """The physics bound of a fold's instances (truth (N, S, 2)), computed for all at once: per
+    instance (area (S,), inclusion (S,), gauge (S,), R₀ … R_S with ``keep_sets``, else None)."""
+    gauge, area = physics_gauge(
+        np.array([info.p0 for info in infos]),
+        np.array([info.v0_sets for info in infos]),
+        truth,
+        a_max,
+        dt=options.dt,
+        x0_generators=np.asarray(options.x0_generators),
+        frame=settings.physics_frame,
+        heading=np.array([info.heading for info in infos]),
+    )
+    area = np.broadcast_to(area, gauge.shape)  # (S,) on the world axes, (N, S) by heading
+    inside = gauge <= 1.0 + GAUGE_INSIDE_TOL
+    return [
+        (
+            area[j],
+            inside[j],
+            gauge[j],
+            physics_sets(info, a_max, truth.shape[1], options, settings) if keep_sets else None,
+        )
+        for j, info in enumerate(infos)
+    ]
