@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT / "tests" / "selection"))
 
 from test_selection_instances import sind_sample  # noqa: E402
 
-from ped_pipeline.evaluation.calibration import calibration_summary  # noqa: E402
+from ped_pipeline.evaluation.bootstrap import calibration_summary  # noqa: E402
 from ped_pipeline.selection.history import MIN_HEADING_SPEED, heading  # noqa: E402
 from ped_pipeline.selection.instances import (  # noqa: E402
     assign_folds,

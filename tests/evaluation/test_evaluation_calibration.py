@@ -7,19 +7,23 @@ import pandas as pd
 import pytest
 from matplotlib.figure import Figure
 
-from ped_pipeline.evaluation.calibration import (
+from ped_pipeline.evaluation.bootstrap import (
     SUMMARY_COLUMNS,
     _resampled_calibration,
+    calibration_summary,
+)
+from ped_pipeline.evaluation.calibration import (
     apply_calibration,
     calibrate,
-    calibration_summary,
     conformal_lambda,
     conformal_rank,
-    coverage_area_figure,
     cross_conformal,
     gauge_table,
-    reference_curve,
     split_conformal,
+)
+from ped_pipeline.evaluation.calibration_report import (
+    coverage_area_figure,
+    reference_curve,
     summary_markdown,
 )
 

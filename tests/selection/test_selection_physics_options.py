@@ -7,11 +7,8 @@ import pandas as pd
 import pytest
 from test_selection_instances import sind_sample
 
-from ped_pipeline.evaluation.calibration import (
-    calibration_summary,
-    coverage_area_figure,
-    reference_curve,
-)
+from ped_pipeline.evaluation.bootstrap import calibration_summary
+from ped_pipeline.evaluation.calibration_report import coverage_area_figure, reference_curve
 from ped_pipeline.reachability import Zonotope
 from ped_pipeline.selection.instances import assign_folds, build_instances, instance_arrays
 from ped_pipeline.selection.physics import (

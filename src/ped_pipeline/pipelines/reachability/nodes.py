@@ -9,8 +9,8 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from ped_pipeline.clustering import ClusterIndex
-from ped_pipeline.evaluation.calibration import (
-    CalibrationSettings,
+from ped_pipeline.evaluation.calibration import CalibrationSettings
+from ped_pipeline.evaluation.calibration_report import (
     calibration_report,
     equal_coverage_markdown,
     equal_coverage_table,
@@ -188,7 +188,7 @@ def calibrate_methods(
             "`evaluation.cv.retrain_encoder` is false: transformer_clusters' coverage is not "
             "guaranteed (the encoder saw some evaluated tracks)."
         )
-    lambdas, summary, markdown, metrics, figure = calibration_report(
+    report = calibration_report(
         reachable_sets,
         CalibrationSettings.from_params(calibration_parameters),
         cross_validated=config.selection.cv_folds is not None,
@@ -197,8 +197,8 @@ def calibrate_methods(
         notes=notes,
         dt=config.options.dt,
     )
-    logger.info("calibration summary:\n%s", markdown)
-    return lambdas, summary, markdown, metrics, figure
+    logger.info("calibration summary:\n%s", report.markdown)
+    return report.lambdas, report.summary, report.markdown, report.metrics, report.figure
 
 
 def equal_coverage_table_i(
