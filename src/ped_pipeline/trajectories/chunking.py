@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ped_pipeline.trajectories.ingest import SettingsError, positive_integer
+from ped_pipeline.trajectories.validators import SettingsError, positive_integer
 
 FEATURES = ("x", "y", "vx", "vy", "ax", "ay")
 CHUNK_SEPARATOR = "#"  # chunk_id = track_id#chunk_index

@@ -9,7 +9,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from .ingest import base_track_ids
+from .track_ids import base_track_ids
 
 SPLITS = ("train", "validation", "test")
 

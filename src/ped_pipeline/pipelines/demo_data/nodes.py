@@ -10,7 +10,7 @@ import pandas as pd
 
 from ped_pipeline.demo import DemoConfig, chunk_ground_truth, generate_demo, is_demo_folder
 from ped_pipeline.errors import UserError
-from ped_pipeline.trajectories.ingest import SIND_COLUMNS
+from ped_pipeline.trajectories.sind import SIND_COLUMNS
 
 logger = logging.getLogger(__name__)
 
