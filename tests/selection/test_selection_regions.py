@@ -71,6 +71,34 @@ def test_projection_is_metres_about_the_origin():
     assert xy[2, 0] == pytest.approx(11.143, abs=0.01)
 
 
+# Extreme nodes of the SinD maps (lat, lon) and their metres from the hand-written Snyder series
+# that project_latlon used before pyproj (derived once, then kept): pyproj's UTM agrees within
+# 2e-7 m (2e-9 of the maps' extent, the series' truncation at 3° from the central meridian; the
+# eastings themselves within 3e-10 relative), far below the regions' 1 mm precision grid.
+SNYDER_METRES = [
+    (-0.00070559793, -8.378921e-05, -9.336498055199627, -78.09752953719449),  # Changchun
+    (-7.355109e-05, 0.00050982413, 56.80902791104745, -8.140833525403426),
+    (-0.00013534132, -0.00086563296, -96.45639452175237, -14.979962239304557),
+    (-0.00071081414, -0.00024141971, -26.901062295073643, -78.67488550119502),
+    (0.0006503426, -0.00013933113, -15.525466526683886, 71.98172053969589),
+    (0.0002457705, 0.00014549044, 16.21181283070473, 27.202552635867104),  # Chongqing
+    (8.41105e-05, -0.00044515415, -49.60295886150561, 9.309585764001591),
+    (8.73181e-05, 0.0005050603, 56.27820087847067, 9.664603460973487),
+    (-0.00028480338, -5.015499e-05, -5.588701449276414, -31.52282446876112),
+    (0.0005931223, 5.45689e-06, 0.6080719753517769, 65.64841047150584),
+    (0.00023590738, 0.00027106005, 30.203868539247196, 26.110872458816882),  # Tianjin
+    (0.00039504358, 0.00018158332, 20.233599830884486, 43.724504858239825),
+    (5.954136e-05, 0.00052078921, 58.03085186687531, 6.590198659769364),
+    (-9.126413e-05, 0.00016450368, 18.330430543283, -10.101363900982086),
+    (5.641061e-05, -0.00023749788, -26.464083190599922, 6.243683147287231),
+]
+
+
+def test_projection_matches_the_former_series_on_the_sind_maps():
+    lat, lon, x, y = np.array(SNYDER_METRES).T
+    np.testing.assert_allclose(project_latlon(lat, lon), np.column_stack([x, y]), rtol=0, atol=5e-7)
+
+
 def _share_in(regions: Regions, tracks) -> float:
     xy = tracks[["x", "y"]].to_numpy()
     area = shapely.union_all([regions.crosswalk, regions.sidewalk])

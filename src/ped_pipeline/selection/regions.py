@@ -12,8 +12,8 @@ Sources, in order of precedence (:func:`intersection_regions`):
 2. the intersection's lanelet2 map (:func:`regions_from_osm`): SinD's old Tianjin map names its
    lanelets ``…:<arm>_crosswalk``, ``…:inter`` and ``…:gap``; other lanelet2 maps mark crosswalks
    as ``zebra`` ways (pairs of parallel lines) and name gap lanelets ``…:gap``. Latitude and
-   longitude become metres by the UTM projection of the zone of longitude 0 about (0, 0), the
-   projection SinD's tools use;
+   longitude become metres by the UTM projection (pyproj) of the zone of longitude 0 about (0, 0),
+   the projection SinD's tools use;
 3. none: the labeling method is then unavailable at that intersection.
 """
 
@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 import shapely
+from pyproj import Transformer
 from shapely.geometry import MultiPolygon, Polygon, mapping, shape
 
 logger = logging.getLogger(__name__)
@@ -186,54 +187,18 @@ def _feature(geom: Any, properties: dict) -> dict:
 
 
 # ---------------------------------------------------------------------------------- maps
-_WGS84_A = 6378137.0
-_WGS84_F = 1 / 298.257223563
-_UTM_K0 = 0.9996
-
-
-def _utm(lat: np.ndarray, lon: np.ndarray, lon0: float) -> tuple[np.ndarray, np.ndarray]:
-    """Transverse Mercator (UTM) easting/northing without false origin (Snyder 1987, eq. 8-9/10)."""
-    e2 = _WGS84_F * (2 - _WGS84_F)
-    ep2 = e2 / (1 - e2)
-    phi = np.radians(lat)
-    n = _WGS84_A / np.sqrt(1 - e2 * np.sin(phi) ** 2)
-    t = np.tan(phi) ** 2
-    c = ep2 * np.cos(phi) ** 2
-    a = np.radians(lon - lon0) * np.cos(phi)
-    m = _WGS84_A * (
-        (1 - e2 / 4 - 3 * e2**2 / 64 - 5 * e2**3 / 256) * phi
-        - (3 * e2 / 8 + 3 * e2**2 / 32 + 45 * e2**3 / 1024) * np.sin(2 * phi)
-        + (15 * e2**2 / 256 + 45 * e2**3 / 1024) * np.sin(4 * phi)
-        - (35 * e2**3 / 3072) * np.sin(6 * phi)
-    )
-    x = (
-        _UTM_K0
-        * n
-        * (a + (1 - t + c) * a**3 / 6 + (5 - 18 * t + t**2 + 72 * c - 58 * ep2) * a**5 / 120)
-    )
-    y = _UTM_K0 * (
-        m
-        + n
-        * np.tan(phi)
-        * (
-            a**2 / 2
-            + (5 - t + 9 * c + 4 * c**2) * a**4 / 24
-            + (61 - 58 * t + t**2 + 600 * c - 330 * ep2) * a**6 / 720
-        )
-    )
-    return x, y
-
-
 def project_latlon(
     lat: np.ndarray, lon: np.ndarray, origin: tuple[float, float] = (0.0, 0.0)
 ) -> np.ndarray:
-    """Lat/lon (degrees) → local metres (x east, y north) about ``origin`` (UTM of its zone)."""
+    """Lat/lon (degrees, WGS 84) → local metres (x east, y north) about ``origin``: the UTM
+    projection of the origin's zone (pyproj), shifted so that the origin is (0, 0)."""
     lat0, lon0 = origin
     zone = math.floor((lon0 + 180.0) / 6) + 1
-    central = (zone - 1) * 6 - 180 + 3
-    x, y = _utm(np.asarray(lat, float), np.asarray(lon, float), central)
-    x0, y0 = _utm(np.array([lat0]), np.array([lon0]), central)
-    return np.column_stack([x - x0[0], y - y0[0]])
+    # WGS 84 / UTM zone N (north): the same easting and northing south of the equator, negative.
+    utm = Transformer.from_crs("EPSG:4326", f"EPSG:{32600 + zone}", always_xy=True)
+    x, y = utm.transform(np.asarray(lon, float), np.asarray(lat, float))
+    x0, y0 = utm.transform(lon0, lat0)
+    return np.column_stack([np.asarray(x) - x0, np.asarray(y) - y0])
 
 
 @dataclass(frozen=True)
