@@ -21,7 +21,6 @@ A file loaded from an MLflow run (``run_id``) is MLflow's copy and is not checke
 
 from __future__ import annotations
 
-import hashlib
 import json
 import uuid
 from pathlib import Path
@@ -31,20 +30,13 @@ from kedro.utils import find_kedro_project
 
 from ped_pipeline.datasets.atomic import JSONDataset, ParquetDataset, replace_atomically
 from ped_pipeline.errors import UserError
+from ped_pipeline.hashing import file_sha256
 
 RERUN = "rerun the stage that writes them (see docs/runs.md, 'Fitted artifacts')"
 
 
 def stamp_path(path: str | Path) -> Path:
     return Path(f"{path}.stamp.json")
-
-
-def file_sha256(path: str | Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as file:
-        for block in iter(lambda: file.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def read_stamp(path: str | Path) -> dict | None:

@@ -28,6 +28,7 @@ from kedro.framework.hooks import hook_impl
 from mlflow.tracking import MlflowClient
 
 from ped_pipeline.datasets.recordings import RecordingsDataset
+from ped_pipeline.hashing import file_sha256
 
 from .run_notes import append_note
 
@@ -36,20 +37,6 @@ logger = logging.getLogger(__name__)
 OUTPUT_TAG = "ped_pipeline.output."
 LINEAGE_TAG = "ped_pipeline.lineage."
 RAW_TAG = "ped_pipeline.raw."
-CHUNK = 1 << 20
-
-
-def file_sha256(path: Path) -> str:
-    """SHA-256 of a file, or of a folder's files (relative paths and contents, sorted)."""
-    digest = hashlib.sha256()
-    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
-    for file in files:
-        if path.is_dir():
-            digest.update(file.relative_to(path).as_posix().encode() + b"\0")
-        with file.open("rb") as handle:
-            while block := handle.read(CHUNK):
-                digest.update(block)
-    return digest.hexdigest()
 
 
 def recordings_sha256(recordings: Mapping[str, Callable[[], str] | str]) -> str:

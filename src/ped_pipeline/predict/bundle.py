@@ -17,7 +17,6 @@ one file or folder) and what :meth:`Predictor.from_folder` reads::
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -30,6 +29,7 @@ from ped_pipeline.datasets.annoy_index import AnnoyIndexDataset
 from ped_pipeline.datasets.torch_model import TorchModelDataset
 from ped_pipeline.encoder import TrajectoryEncoder
 from ped_pipeline.evaluation.calibration import PREDICTOR_FOLDS
+from ped_pipeline.hashing import file_sha256
 
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
@@ -61,14 +61,6 @@ class PredictorBundle:
     calibration: pd.DataFrame | None = None
 
 
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as file:
-        for block in iter(lambda: file.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def write_bundle(bundle: PredictorBundle, folder: str | Path) -> Path:
     """Write ``bundle`` into ``folder`` (replacing what a previous bundle left there)."""
     root = Path(folder)
@@ -92,7 +84,7 @@ def write_bundle(bundle: PredictorBundle, folder: str | Path) -> Path:
         bundle.history_embeddings.to_parquet(root / "history_embeddings.parquet", index=False)
     if bundle.calibration is not None:
         bundle.calibration.to_parquet(root / "calibration.parquet", index=False)
-    files = {p.name: _sha256(p) for p in sorted(root.iterdir()) if p.name != MANIFEST}
+    files = {p.name: file_sha256(p) for p in sorted(root.iterdir()) if p.name != MANIFEST}
     (root / MANIFEST).write_text(
         json.dumps({"format_version": FORMAT_VERSION, "files": files}, indent=1)
     )
@@ -113,7 +105,7 @@ def read_bundle(folder: str | Path) -> PredictorBundle:
         )
     for name, digest in manifest["files"].items():
         path = root / name
-        if not path.is_file() or _sha256(path) != digest:
+        if not path.is_file() or file_sha256(path) != digest:
             raise BundleError(f"{path}: missing or changed since the run wrote it")
     settings = json.loads((root / "settings.json").read_text())
 
