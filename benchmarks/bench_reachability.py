@@ -5,7 +5,9 @@ paper's options (measured input, signed-max U, 5 mm W, absolute frame: the data-
 work), with the defaults, and with the paper's options plus ``zp_reduction=10``. History = full 50-row chunks of the SinD sample's Chongqing recording
 (data/sind/01_raw), drawn with replacement to reach T. Each configuration runs in a fresh
 single-threaded subprocess, so its peak RSS is its own, once with the default allocator and once
-with glibc's trim/mmap thresholds raised (see ALLOCATORS).
+with glibc's trim/mmap thresholds raised (see ALLOCATORS). Beside it, the naive propagation with
+the explicit matrix zonotope (``reference_reachability.naive_reachable_sets``: CORA's product,
+r·T·(q + 1) generators per step before the reduction) at the paper's options, T up to 15,000.
 
     python benchmarks/bench_reachability.py [--out benchmarks/results/reachability.json] [--quick]
 
@@ -29,6 +31,11 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 ROOT = Path(__file__).resolve().parents[1]
 CSV = ROOT / "data" / "sind" / "01_raw" / "Chongqing" / "6_22_NR_1" / "Ped_smoothed_tracks.csv"
 SIZES = (1_000, 5_000, 15_000, 50_000)
+NAIVE_SIZES = (
+    1_000,
+    5_000,
+    15_000,
+)  # the naive product's cost grows with T·q: 50,000 takes minutes
 OPTION_SETS = {
     "paper": {
         "input_definition": "measured",
@@ -85,8 +92,11 @@ def chunks() -> tuple[object, object]:
     return data, data[len(data) // 2, -1, :2].copy()
 
 
-def worker(t_target: int, option_set: str, repeats: int, min_seconds: float) -> dict[str, object]:
-    """Time one configuration in this process; report per-prediction times and peak RSS."""
+def worker(
+    t_target: int, option_set: str, repeats: int, min_seconds: float, method: str
+) -> dict[str, object]:
+    """Time one configuration in this process; report per-prediction times and peak RSS.
+    ``method``: ``reachable_sets`` (the project's), or ``naive`` (the explicit matrix zonotope)."""
     import resource
     import tracemalloc
 
@@ -94,13 +104,17 @@ def worker(t_target: int, option_set: str, repeats: int, min_seconds: float) -> 
 
     from ped_pipeline.reachability import reachable_sets
 
+    predict = reachable_sets
+    if method == "naive":  # imported only here: the other workers' RSS stays their own
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        from reference_reachability import naive_reachable_sets as predict
     data, p0 = chunks()
     k = max(1, round(t_target / 49))
     history = data[np.random.default_rng(0).integers(0, len(data), size=k)]
     options = OPTION_SETS[option_set]
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     tracemalloc.start()
-    result = reachable_sets(history, p0, **options)  # warm-up, and the allocations of one run
+    result = predict(history, p0, **options)  # warm-up, and the allocations of one run
     traced_peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     times = []
@@ -108,11 +122,17 @@ def worker(t_target: int, option_set: str, repeats: int, min_seconds: float) -> 
     begin = time.perf_counter()
     while len(times) < repeats or time.perf_counter() - begin < min_seconds:
         start = time.perf_counter()
-        result = reachable_sets(history, p0, **options)
+        result = predict(history, p0, **options)
         times.append(time.perf_counter() - start)
     faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults
     times_ms = np.array(times) * 1e3
+    if method == "naive":
+        sets, result = result, reachable_sets(history, p0, **options)  # its T and diagnostics
+        final_area = float(sets[-1].area())
+    else:
+        final_area = float(result.sets[-1].area())
     return {
+        "method": method,
         "T": result.T,
         "options": option_set,
         "allocator": "tuned" if "MALLOC_TRIM_THRESHOLD_" in os.environ else "default",
@@ -124,7 +144,7 @@ def worker(t_target: int, option_set: str, repeats: int, min_seconds: float) -> 
         "rss_before_mib": round(rss_before / 1024, 1),
         "traced_peak_mib": round(traced_peak / 2**20, 2),
         "history_mib": round(history.nbytes / 2**20, 2),
-        "final_area_m2": float(result.sets[-1].area()),
+        "final_area_m2": final_area,
         "residual_share": result.residual_share,
         "s_final": float(result.s[-1]),
     }
@@ -183,39 +203,43 @@ def main() -> None:
         "--effects", action="store_true", help="also measure each option's effect on SinD (~30 s)"
     )
     parser.add_argument(
-        "--worker", nargs=4, metavar=("T", "OPTIONS", "REPEATS", "SECONDS"), help=argparse.SUPPRESS
+        "--worker",
+        nargs=5,
+        metavar=("T", "OPTIONS", "REPEATS", "SECONDS", "METHOD"),
+        help=argparse.SUPPRESS,
     )
     args = parser.parse_args()
     if args.worker:
-        t, option_set, repeats, seconds = args.worker
+        t, option_set, repeats, seconds, method = args.worker
         sys.stdout.write(
-            json.dumps(worker(int(t), option_set, int(repeats), float(seconds))) + "\n"
+            json.dumps(worker(int(t), option_set, int(repeats), float(seconds), method)) + "\n"
         )
         return
     load_before = os.getloadavg()[0]
+
+    def run(
+        t: int, option_set: str, repeats: int, seconds: float, *, method: str, env: dict
+    ) -> dict:
+        proc = subprocess.run(
+            [sys.executable, __file__, "--worker", str(t), option_set, str(repeats), str(seconds)]
+            + [method],
+            capture_output=True,
+            text=True,
+            check=True,
+            env={**os.environ, "PYTHONPATH": str(ROOT / "src"), **env},
+        )
+        return json.loads(proc.stdout)
+
     rows = []
     for allocator, env in ALLOCATORS.items():
         for t in SIZES:
             for option_set in OPTION_SETS:
                 # Each configuration repeats for at least this long: the machine may be shared.
                 repeats, seconds = (5, 0.2) if args.quick else (20, 1.0)
-                proc = subprocess.run(
-                    [
-                        sys.executable,
-                        __file__,
-                        "--worker",
-                        str(t),
-                        option_set,
-                        str(repeats),
-                        str(seconds),
-                    ],
-                    capture_output=True,
-                    text=True,
-                    check=True,
-                    env={**os.environ, "PYTHONPATH": str(ROOT / "src"), **env},
-                )
-                rows.append(json.loads(proc.stdout))
+                rows.append(run(t, option_set, repeats, seconds, method="reachable_sets", env=env))
                 assert rows[-1]["allocator"] == allocator
+    for t in NAIVE_SIZES[:1] if args.quick else NAIVE_SIZES:  # seconds per call: few repeats
+        rows.append(run(t, "paper", 1 if args.quick else 3, 0.0, method="naive", env={}))
     report = {
         "benchmark": "reachable_sets, 48 steps, order 50, one core",
         "machine": {

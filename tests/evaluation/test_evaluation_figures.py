@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,10 @@ from ped_pipeline.evaluation.figures import (
     scenario_figure,
 )
 from ped_pipeline.evaluation.scenarios import InstanceSets, PredictedSets
-from ped_pipeline.selection.physics import physics_set
+
+# The reference implementations live in benchmarks/ (docs/reachability.md).
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+from reference_reachability import physics_set  # noqa: E402
 
 DT = 0.1001
 

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import itertools
+import sys
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from ped_pipeline.reachability import (
     DataDrivenModel,
-    MatrixZonotope,
     ReachabilityOptions,
     ReachabilityResult,
     Zonotope,
@@ -19,6 +20,15 @@ from ped_pipeline.reachability import (
 from ped_pipeline.reachability.data_driven import DT, transitions
 
 from .test_zonotope import directions
+
+# The reference implementations live in benchmarks/ (docs/reachability.md).
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+from reference_reachability import (  # noqa: E402
+    MatrixZonotope,
+    matrix_zonotope,
+    product,
+    product_cartesian,
+)
 
 
 def walks(rng: np.random.Generator, k: int = 12, length: int = 50, noise: float = 0.02):
@@ -91,7 +101,7 @@ def test_collapse_equals_the_general_product(rng):
     d, x_plus, _ = transitions(h, np.zeros(2), "measured", "absolute", DT)
     w = Zonotope(np.zeros(2), [[0.01, 0.004], [0.005, -0.02]])  # general W: two generators
     model = DataDrivenModel.from_data(d, x_plus, noise=w)
-    explicit = model.matrix_zonotope()
+    explicit = matrix_zonotope(model)
     assert explicit.generators.shape == (2 * model.T, 2, 4)
     dirs = directions(200)
     r = Zonotope(rng.normal(size=2), rng.normal(size=(2, 9)))
@@ -99,12 +109,14 @@ def test_collapse_equals_the_general_product(rng):
     ru = r.cart_prod(u)
     general = explicit @ ru
     assert general.n_generators == 12 + 2 * model.T * 13
-    for fast in (model @ ru, model.product_cartesian(r, u)[0]):
+    for fast in (product(model, ru)[0], product_cartesian(model, r, u)[0]):
         assert fast.n_generators == 12 + 2
         np.testing.assert_allclose(fast.support(dirs), general.support(dirs), rtol=1e-9)
     # A generic 4-D zonotope (mixed generators) takes the O(T) branch, still exact.
     z4 = Zonotope(rng.normal(size=4), rng.normal(size=(4, 5)))
-    np.testing.assert_allclose((model @ z4).support(dirs), (explicit @ z4).support(dirs), rtol=1e-9)
+    np.testing.assert_allclose(
+        product(model, z4)[0].support(dirs), (explicit @ z4).support(dirs), rtol=1e-9
+    )
 
 
 def test_recursion_without_reduction_equals_the_general_recursion(rng):
@@ -118,7 +130,7 @@ def test_recursion_without_reduction_equals_the_general_recursion(rng):
     )
     d, x_plus, _ = transitions(h, p0, "measured", "absolute", DT)
     model = DataDrivenModel.from_data(d, x_plus, noise=np.array(w))
-    explicit = model.matrix_zonotope()
+    explicit = matrix_zonotope(model)
     r = Zonotope(p0, np.array(ReachabilityOptions().x0_generators))
     dirs = directions(100)
     for k in range(3):
@@ -137,7 +149,7 @@ def test_fused_loop_equals_the_object_recursion(rng):
         model = DataDrivenModel.from_data(d, x_plus, noise=res.options.noise)
         r = res.sets[0]
         for k in range(30):
-            mr, s = model.product_cartesian(r, res.input_sets[k])
+            mr, s = product_cartesian(model, r, res.input_sets[k])
             assert s == pytest.approx(res.s[k], rel=1e-12)
             r = (mr + model.W).reduce(50)
             np.testing.assert_allclose(r.generators, res.sets[k + 1].generators, rtol=1e-12)

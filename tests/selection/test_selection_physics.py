@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from test_selection_instances import sind_sample
@@ -13,11 +16,14 @@ from ped_pipeline.selection.methods import methods as method_table
 from ped_pipeline.selection.physics import (
     calibrate_a_max,
     physics_bound,
-    physics_set,
     required_a_max,
 )
 from ped_pipeline.selection.settings import SelectionSettings
 from ped_pipeline.selection.summary import summarise
+
+# The reference implementations live in benchmarks/ (docs/reachability.md).
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+from reference_reachability import physics_set  # noqa: E402
 
 
 def _cv(methods, **physics):

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -17,9 +20,12 @@ from ped_pipeline.selection.physics import (
     causal_velocity,
     physics_gauge,
     physics_generators,
-    physics_set,
     required_a_max,
 )
+
+# The reference implementations live in benchmarks/ (docs/reachability.md).
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+from reference_reachability import physics_set  # noqa: E402
 
 DT = 0.1001
 NO_X0 = np.zeros((2, 0))

@@ -5,7 +5,6 @@
 
 from .data_driven import (
     DataDrivenModel,
-    MatrixZonotope,
     ReachabilityOptions,
     ReachabilityResult,
     reachable_sets,
@@ -14,7 +13,6 @@ from .zonotope import SortedSupport2D, Zonotope
 
 __all__ = [
     "DataDrivenModel",
-    "MatrixZonotope",
     "ReachabilityOptions",
     "ReachabilityResult",
     "SortedSupport2D",

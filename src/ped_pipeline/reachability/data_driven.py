@@ -140,41 +140,12 @@ class ReachabilityOptions:
 _DEFAULT_OPTIONS = ReachabilityOptions()
 
 
-# ---------------------------------------------------------------------------------- matrix zonotopes
-@dataclass(frozen=True)
-class MatrixZonotope:
-    """Matrix zonotope ⟨C, {G_j}⟩ = {C + Σ_j α_j G_j : |α_j| ≤ 1} (docs/method.md §4).
-
-    Attributes:
-        center: C, shape (n, m).
-        generators: G_j stacked, shape (N, n, m).
-    """
-
-    center: FloatArray
-    generators: FloatArray
-
-    def __matmul__(self, zonotope: Zonotope) -> Zonotope:
-        """Product with a zonotope ⟨z, H⟩ ⊂ R^m in CORA semantics (``mtimes``), generators as
-        columns: centre Cz, generators [CH, G_1 z … G_N z, G_j h_k for every j, k].
-
-        An over-approximation of {Ax : A ∈ M, x ∈ Z} (the bilinear terms get their own factors).
-        Memory O(N·n·q): use it for small data; :class:`DataDrivenModel` has the exact collapse.
-        """
-        if not isinstance(zonotope, Zonotope):
-            return NotImplemented
-        c, g = self.center, self.generators
-        z, h = zonotope.center, zonotope.generators
-        gz = np.einsum("jnm,m->nj", g, z)  # (n, N): column j is G_j z
-        gh = np.einsum("jnm,mk->njk", g, h).reshape(c.shape[0], -1)  # (n, N·q): G_j h_k
-        return Zonotope(c @ z, np.hstack([c @ h, gz, gh]))
-
-
 class DataDrivenModel:
     """The matrix zonotope M_Σ = (X₊ − M_w)·D^† kept in factored form (C, Pᵀ, W) (docs/method.md §4).
 
-    Use :meth:`from_data`. ``model @ Z`` is the exact collapsed product M_Σ·Z; :meth:`product`
-    also returns the data-driven factor s; :meth:`matrix_zonotope` builds the explicit M_Σ (for
-    small T: r·T generator matrices).
+    Use :meth:`from_data`. :func:`reachable_sets` takes the collapsed product M_Σ·(R × U) from
+    its terms (:meth:`centre_terms`, :meth:`position_term`); the explicit M_Σ and the product on
+    zonotope objects are reference implementations in ``benchmarks/reference_reachability.py``.
 
     Attributes:
         C: centre of M_Σ, (2, 4) = [A B] of the least-squares model when c_w = 0.
@@ -200,7 +171,6 @@ class DataDrivenModel:
         self.zp_reduced = None if zp_reduction is None else reduce_girard(Pt, zp_reduction)
         if self.zp_reduced is None:
             self._support_x = SortedSupport2D(Pt[:2])  # ⟨0, P[:, :2]ᵀ⟩, sorted once
-        self._support_u_cache: SortedSupport2D | None = None
         zp = Pt if self.zp_reduced is None else self.zp_reduced
         # h_{Z_P}([0; e_a]) = Σ_i |p_i,2+a|: the input term of an axis-aligned (box) U_k.
         self._u_axes = np.abs(zp[2:]).sum(axis=1)
@@ -252,18 +222,6 @@ class DataDrivenModel:
         share = float(np.mean(Zonotope(np.zeros(2), w.generators).contains(residuals.T)))
         return cls(c, pt, w, share, zp_reduction)
 
-    @property
-    def _support_u(self) -> SortedSupport2D:
-        """⟨0, P[:, 2:]ᵀ⟩, sorted on first use (box input sets never need it)."""
-        if self._support_u_cache is None:
-            self._support_u_cache = SortedSupport2D(self.Pt[2:])
-        return self._support_u_cache
-
-    def centre_term(self, z: FloatArray) -> float:
-        """h_{Z_P}(z) = Σ_i |p_iᵀz| for z ∈ R⁴ (exact, O(T)); with Ẑ_P its support instead."""
-        zp = self.Pt if self.zp_reduced is None else self.zp_reduced
-        return float(np.abs(z @ zp).sum())
-
     def centre_terms(self, z: FloatArray, block: int = 1024) -> FloatArray:
         """h_{Z_P}(z_k) for many centres z (m, 4) at once: (m,). The data columns are taken in
         blocks through one reused m × ``block`` buffer (measured faster here than allocating a
@@ -284,64 +242,6 @@ class DataDrivenModel:
         if self.zp_reduced is not None:
             return float(np.abs(g.T @ self.zp_reduced[:2]).sum())
         return self._support_x.total(g)
-
-    def data_factor(self, zonotope: Zonotope) -> float:
-        """s = h_{Z_P}(z) + Σ_j h_{Z_P}(h_j) for Z = ⟨z, H⟩ ⊂ R⁴ (exact), or ŝ ≥ s with Ẑ_P.
-
-        Generators zero in the input block use ⟨0, P[:, :2]ᵀ⟩, those zero in the position block
-        ⟨0, P[:, 2:]ᵀ⟩ (O(log T) each); any other generator costs an O(T) sum.
-        """
-        z, h = zonotope.center, zonotope.generators
-        if self.zp_reduced is not None:
-            g = self.zp_reduced
-            return float(np.abs(z @ g).sum() + np.abs(h.T @ g).sum())
-        s = np.abs(z @ self.Pt).sum()  # centre term, exact O(T)
-        x_only = ~np.any(h[2:] != 0, axis=0)
-        u_only = ~np.any(h[:2] != 0, axis=0) & ~x_only
-        mixed = ~(x_only | u_only)
-        if x_only.any():
-            s += self._support_x(h[:2, x_only].T).sum()
-        if u_only.any():
-            s += self._support_u(h[2:, u_only].T).sum()
-        if mixed.any():
-            s += np.abs(h[:, mixed].T @ self.Pt).sum()
-        return float(s)
-
-    def product(self, zonotope: Zonotope) -> tuple[Zonotope, float]:
-        """M_Σ · Z by the exact collapse ⟨Cz, [CH, s·w₁ … s·w_r]⟩, and s (docs/method.md §4)."""
-        s = self.data_factor(zonotope)
-        g = np.hstack([self.C @ zonotope.generators, s * self.W.generators])
-        return Zonotope(self.C @ zonotope.center, g), s
-
-    def product_cartesian(self, r: Zonotope, u: Zonotope) -> tuple[Zonotope, float]:
-        """M_Σ · (R × U) for R, U ⊂ R² without forming R × U (the fast path), and s.
-
-        The generators of R × U are [g; 0] (from R) or [0; g] (from U), so
-        s = h_{Z_P}([c_R; c_U]) + Σ_j h_x(g_R,j) + Σ_j h_u(g_U,j) with the 2-D support functions
-        h_x, h_u of ⟨0, P[:, :2]ᵀ⟩ and ⟨0, P[:, 2:]ᵀ⟩: O(T) for the centre, O(log T) per generator.
-        """
-        if self.zp_reduced is not None:
-            return self.product(r.cart_prod(u))
-        z = np.concatenate([r.center, u.center])
-        s = (
-            self.centre_term(z)
-            + self.position_term(r.generators)
-            + self._support_u.total(u.generators)
-        )
-        g = np.hstack([self.C[:, :2] @ r.generators, self.C[:, 2:] @ u.generators])
-        return Zonotope(self.C @ z, np.hstack([g, s * self.W.generators])), s
-
-    def __matmul__(self, zonotope: Zonotope) -> Zonotope:
-        """M_Σ · Z (exact collapse of the rank-one generators)."""
-        if not isinstance(zonotope, Zonotope):
-            return NotImplemented
-        return self.product(zonotope)[0]
-
-    def matrix_zonotope(self) -> MatrixZonotope:
-        """The explicit M_Σ: centre C, generators −w_l p_iᵀ for every (l, i), shape (r·T, 2, 4)."""
-        w = self.W.generators  # (2, r)
-        gens = -w.T[:, None, :, None] * self.Pt.T[None, :, None, :]  # (r, T, 2, 4)
-        return MatrixZonotope(self.C.copy(), gens.reshape(-1, 2, self.Pt.shape[0]))
 
 
 # ---------------------------------------------------------------------------------- data
@@ -450,8 +350,8 @@ def _propagate(
 ) -> tuple[list[Zonotope], FloatArray]:
     """R₀ = X₀, R_{k+1} = reduce(M_Σ·(R_k × U_k) ⊕ W) for box inputs U_k = ⟨m_k, diag(h_k)⟩.
 
-    The arithmetic of ``(model.product_cartesian(R, U)[0] + model.W).reduce(order)`` on bare
-    arrays, with what does not depend on R_k computed for all steps at once:
+    The arithmetic of ``(product_cartesian(model, R, U)[0] + model.W).reduce(order)``
+    (benchmarks/reference_reachability.py) on bare arrays, with what does not depend on R_k computed for all steps at once:
     C_u·diag(h_k) = C_u * h_k, C_u m_k + c_w, and the input term of s, Σ_a |h_k,a|·h_{Z_P}([0; e_a]).
     Returns [R₀ … R_steps] and s_0 … s_{steps−1}.
     """

@@ -124,27 +124,6 @@ def physics_gauge(
     return gauge, area_2d(generators)
 
 
-def physics_set(
-    k: int,
-    a_max: float,
-    *,
-    dt: float = DT,
-    x0_generators=PAPER_X0,
-    p0: np.ndarray | None = None,
-    v0: np.ndarray | None = None,
-) -> Zonotope:
-    """R_k of the physics bound as a zonotope (centred at 0 when p₀, v₀ are not given)."""
-    t = k * dt
-    h = 0.5 * a_max * t * t
-    g = np.hstack([np.asarray(x0_generators, dtype=np.float64), h * np.eye(2)])
-    c = (
-        np.zeros(2)
-        if p0 is None
-        else np.asarray(p0, float) + (0 if v0 is None else np.asarray(v0, float) * t)
-    )
-    return Zonotope(c, g)
-
-
 def physics_bound(
     p0: np.ndarray,
     v0: np.ndarray,
