@@ -158,7 +158,7 @@ def calibration_report(
     coverage-area figure (:class:`CalibrationReport`).
 
     ``cross_validated``: cross-conformal over the CV folds of ``reachable_sets``. Otherwise split
-    conformal on ``calibration_sets`` (``engine.calibration_plan``: rows with a ``split`` column,
+    conformal on ``calibration_sets`` (``folds.calibration_plan``: rows with a ``split`` column,
     train-only history): λ from its ``validation`` rows (fold :data:`SPLIT_FOLD`), applied to its
     ``test`` rows; ``reachable_sets`` is not read. Without validation or test rows nothing is
     calibrated: the tables are empty and the Markdown says :data:`NOT_CALIBRATABLE`.

@@ -37,7 +37,7 @@ def split_tracks(
     """One row per track: intersection, recording, track_id, split.
 
     A pedestrian goes to one split with all its parts (``…/P3``, ``…/P3~1``: a track split at a
-    frame gap, :func:`~.ingest.base_track_ids`), so no part of a test pedestrian trains or is
+    frame gap, :func:`~.track_ids.base_track_ids`), so no part of a test pedestrian trains or is
     history. Each recording's pedestrians are shuffled with a generator seeded by (seed,
     recording name), so a recording's split does not change when other recordings are added.
     Recordings matching a ``test_recordings`` glob go to test whole.
