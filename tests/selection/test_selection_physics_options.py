@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
 from test_selection_instances import sind_sample
 
-from ped_pipeline.evaluation.calibration import (
-    calibration_summary,
-    coverage_area_figure,
-    reference_curve,
-)
+from ped_pipeline.evaluation.bootstrap import calibration_summary
+from ped_pipeline.evaluation.calibration_report import coverage_area_figure, reference_curve
 from ped_pipeline.reachability import Zonotope
 from ped_pipeline.selection.instances import assign_folds, build_instances, instance_arrays
 from ped_pipeline.selection.physics import (
@@ -20,9 +20,12 @@ from ped_pipeline.selection.physics import (
     causal_velocity,
     physics_gauge,
     physics_generators,
-    physics_set,
     required_a_max,
 )
+
+# The reference implementations live in benchmarks/ (docs/reachability.md).
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+from reference_reachability import physics_set  # noqa: E402
 
 DT = 0.1001
 NO_X0 = np.zeros((2, 0))
