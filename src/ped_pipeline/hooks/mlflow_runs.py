@@ -1,5 +1,6 @@
 """MLflow runs that compare: a name that says what ran, the complete parameter set, tags of the
-pipelines, and experiments of the model-training kind.
+pipelines, and experiments of the model-training kind; and the store look-ups the other hooks share
+(runs across experiments, lines of a run's description).
 
 kedro-mlflow names a run after its pipeline (every full run is ``__default__``) and logs only the
 parameters of the nodes that ran, so a partial run lacks the others and MLflow's compare view shows
@@ -17,6 +18,7 @@ import mlflow
 from kedro.framework.hooks import hook_impl
 from mlflow.entities import Param
 from mlflow.tracking import MlflowClient
+from mlflow.utils.mlflow_tags import MLFLOW_RUN_NOTE
 from mlflow.utils.validation import MAX_PARAM_VAL_LENGTH, MAX_PARAMS_TAGS_PER_BATCH
 
 # The UI opens an experiment by this tag: "custom_model_development" is MLflow's "Model training"
@@ -87,6 +89,19 @@ def mlflow_params(params: Mapping[str, Any]) -> dict[str, str]:
         re.sub(r"[^/\w.\- :]", "_", key): str(value)[:MAX_PARAM_VAL_LENGTH]
         for key, value in flatten(params).items()
     }
+
+
+def search_all_runs(client: MlflowClient, filter_string: str, **kwargs: Any) -> list:
+    """The runs of every experiment of the store that match ``filter_string``."""
+    experiments = [e.experiment_id for e in client.search_experiments()]
+    return list(client.search_runs(experiments, filter_string, **kwargs)) if experiments else []
+
+
+def append_note(client: MlflowClient, run_id: str, line: str) -> None:
+    """Adds ``line`` (Markdown) as a paragraph of the run's description (``mlflow.note.content``,
+    the tag the UI shows)."""
+    note = client.get_run(run_id).data.tags.get(MLFLOW_RUN_NOTE, "")
+    client.set_tag(run_id, MLFLOW_RUN_NOTE, f"{note}\n\n{line}" if note else line)
 
 
 class MlflowRunNameHook:

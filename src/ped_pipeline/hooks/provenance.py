@@ -30,7 +30,7 @@ from mlflow.tracking import MlflowClient
 from ped_pipeline.datasets.recordings import RecordingsDataset
 from ped_pipeline.hashing import file_sha256
 
-from .run_notes import append_note
+from .mlflow_runs import append_note, search_all_runs
 
 logger = logging.getLogger(__name__)
 
@@ -147,9 +147,8 @@ class ProvenanceHook:
     def _log_lineage(self, dataset_name: str, path: Path) -> None:
         client = MlflowClient()
         sha = file_sha256(path)
-        experiments = [e.experiment_id for e in client.search_experiments()]
-        producers = client.search_runs(
-            experiments,
+        producers = search_all_runs(
+            client,
             f"tags.`{OUTPUT_TAG}{dataset_name}` = '{sha}'",
             order_by=["attributes.start_time DESC"],
             max_results=1,

@@ -27,7 +27,7 @@ from kedro.framework.hooks import hook_impl
 from mlflow.entities import RunStatus
 from mlflow.tracking import MlflowClient
 
-from .run_notes import append_note
+from .mlflow_runs import append_note, search_all_runs
 
 logger = logging.getLogger(__name__)
 
@@ -72,12 +72,8 @@ def is_gone(tags: dict[str, str]) -> bool:
 
 def mark_dead_runs(client: MlflowClient) -> list[str]:
     """Marks KILLED each RUNNING run of this host whose process is gone; returns their ids."""
-    experiments = [e.experiment_id for e in client.search_experiments()]
-    if not experiments:
-        return []
-    running = client.search_runs(
-        experiments,
-        f"attributes.status = 'RUNNING' and tags.`{HOST_TAG}` = '{socket.gethostname()}'",
+    running = search_all_runs(
+        client, f"attributes.status = 'RUNNING' and tags.`{HOST_TAG}` = '{socket.gethostname()}'"
     )
     dead = [run for run in running if is_gone(run.data.tags)]
     for run in dead:
