@@ -14,7 +14,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import mlflow
 from kedro.framework.hooks import hook_impl
@@ -60,95 +60,161 @@ class RunRecord:
     failed_node: str | None = None
 
 
-def _share(value: Any) -> str:
-    return (
-        "–"
-        if value is None or (isinstance(value, float) and math.isnan(value))
-        else f"{100 * value:.1f} %"
-    )
+def _shown(value: Any, scale: float, unit: str) -> str:
+    """``value`` × ``scale`` to one decimal with its unit; ``–`` when there is none."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    return f"{scale * value:.1f} {unit}"
 
 
-def _area(value: Any) -> str:
-    return (
-        "–"
-        if value is None or (isinstance(value, float) and math.isnan(value))
-        else f"{value:.1f} m²"
-    )
+# The reports the summary reads, each parsed once (``from_report``) from the dict its stage saves.
 
 
-def _headline_inclusion(method: Mapping[str, Any]) -> tuple[str, Any]:
-    """("4.8s", value) for the longest horizon reported (``inclusion_<t>s`` keys)."""
-    keys = [k for k in method if k.startswith("inclusion_") and k.endswith("s")]
-    if not keys:
-        return "", None
-    key = max(keys, key=lambda k: float(k[len("inclusion_") : -1]))
-    return key[len("inclusion_") :], method[key]
+@dataclass(frozen=True)
+class DataReport:
+    """``data_processing_report``: rows read and quarantined, tracks dropped, chunks, the split."""
 
+    rows: int
+    recordings: int
+    quarantined: int
+    by_reason: Mapping[str, int]
+    dropped_tracks: int
+    chunks: int
+    tracks: int
+    split: Mapping[str, int]  # train/validation/test → tracks
 
-def data_lines(report: Mapping[str, Any]) -> list[str]:
-    ingest, quarantine = report.get("ingest", {}), report.get("quarantine", {})
-    chunking, dropped = report.get("chunking", {}), report.get("dropped_tracks", {})
-    split = report.get("split", {}).get("tracks", {})
-    return [
-        f"data: {ingest.get('rows_in', 0)} rows from {len(ingest.get('recordings', []))} "
-        f"recordings; {quarantine.get('entries', 0)} rows quarantined"
-        + (
-            f" ({', '.join(f'{k}: {v}' for k, v in quarantine['by_reason'].items())})"
-            if quarantine.get("by_reason")
-            else ""
+    @classmethod
+    def from_report(cls, report: Mapping[str, Any]) -> DataReport:
+        ingest, quarantine = report.get("ingest", {}), report.get("quarantine", {})
+        chunking = report.get("chunking", {})
+        return cls(
+            ingest.get("rows_in", 0),
+            len(ingest.get("recordings", [])),
+            quarantine.get("entries", 0),
+            quarantine.get("by_reason") or {},
+            len(report.get("dropped_tracks", {})),
+            chunking.get("chunks", 0),
+            chunking.get("tracks", 0),
+            report.get("split", {}).get("tracks", {}),
         )
-        + f"; {len(dropped)} tracks dropped (listed in data_processing_report.json); "
-        f"{chunking.get('chunks', 0)} chunks of {chunking.get('tracks', 0)} tracks"
-        + (
-            f" (train/validation/test tracks {split.get('train', 0)}/{split.get('validation', 0)}/{split.get('test', 0)})"
-            if split
-            else ""
+
+    def lines(self) -> list[str]:
+        reasons = ", ".join(f"{k}: {v}" for k, v in self.by_reason.items())
+        split = "/".join(str(self.split.get(part, 0)) for part in ("train", "validation", "test"))
+        return [
+            f"data: {self.rows} rows from {self.recordings} recordings; {self.quarantined} rows "
+            f"quarantined{f' ({reasons})' if reasons else ''}; {self.dropped_tracks} tracks dropped "
+            f"(listed in data_processing_report.json); {self.chunks} chunks of {self.tracks} tracks"
+            f"{f' (train/validation/test tracks {split})' if self.split else ''}"
+        ]
+
+
+@dataclass(frozen=True)
+class TrainingHistory:
+    """``training_history``: the epochs run and the best validation loss."""
+
+    epochs: int
+    best_validation_loss: float
+    best_epoch: int | None
+
+    @classmethod
+    def from_report(cls, history: Mapping[str, Any]) -> TrainingHistory:
+        return cls(
+            len(history.get("epochs", [])),
+            history.get("best_validation_loss", math.nan),
+            history.get("best_epoch"),
         )
-    ]
+
+    def lines(self) -> list[str]:
+        return [
+            f"encoder: {self.epochs} epochs, best validation loss {self.best_validation_loss:.4g} "
+            f"at epoch {self.best_epoch} (from 0)"
+        ]
 
 
-def encoder_lines(history: Mapping[str, Any] | None, check: Mapping[str, Any] | None) -> list[str]:
-    lines = []
-    if history:
-        lines.append(
-            f"encoder: {len(history.get('epochs', []))} epochs, best validation loss "
-            f"{history.get('best_validation_loss', math.nan):.4g} at epoch {history.get('best_epoch')} (from 0)"
+@dataclass(frozen=True)
+class LearningCheck:
+    """``learning_check_report``: the model's masked-value MSE beside two naive fillers'."""
+
+    model_mse: float
+    interpolation_mse: float
+    chunk_mean_mse: float
+    model_beats_interpolation: bool
+
+    @classmethod
+    def from_report(cls, check: Mapping[str, Any]) -> LearningCheck:
+        mses = (check["model_mse"], check["interpolation_mse"], check["chunk_mean_mse"])
+        return cls(*mses, bool(check.get("model_beats_interpolation")))
+
+    def lines(self) -> list[str]:
+        verdict = "beats" if self.model_beats_interpolation else "does NOT beat"
+        return [
+            f"encoder learning check (masked-value MSE): model {self.model_mse:.4g}, linear "
+            f"interpolation {self.interpolation_mse:.4g}, chunk mean {self.chunk_mean_mse:.4g}: "
+            f"the model {verdict} interpolation"
+        ]
+
+
+@dataclass(frozen=True)
+class ClusterReport:
+    """``cluster_report``: the clusters of each clustered space and its share of noise."""
+
+    spaces: Mapping[str, tuple[int, float | None]]  # space → (clusters, noise fraction)
+
+    @classmethod
+    def from_report(cls, report: Mapping[str, Any]) -> ClusterReport:
+        found = {s: e.get("clusters", {}) for s, e in report.items() if isinstance(e, Mapping)}
+        return cls(
+            {
+                s: (c["n_clusters"], c.get("noise_fraction"))
+                for s, c in found.items()
+                if "n_clusters" in c
+            }
         )
-    if check:
-        verdict = "beats" if check.get("model_beats_interpolation") else "does NOT beat"
-        lines.append(
-            f"encoder learning check (masked-value MSE): model {check['model_mse']:.4g}, "
-            f"linear interpolation {check['interpolation_mse']:.4g}, chunk mean "
-            f"{check['chunk_mean_mse']:.4g}: the model {verdict} interpolation"
-        )
-    return lines
+
+    def lines(self) -> list[str]:
+        parts = [
+            f"{s} {n} clusters, {_shown(noise, 100, '%')} noise"
+            for s, (n, noise) in self.spaces.items()
+        ]
+        return [f"clusters: {'; '.join(parts)}"] if parts else []
 
 
-def cluster_lines(report: Mapping[str, Any]) -> list[str]:
-    parts = []
-    for space, entry in report.items():
-        clusters = entry.get("clusters", {}) if isinstance(entry, Mapping) else {}
-        if "n_clusters" in clusters:
-            parts.append(
-                f"{space} {clusters['n_clusters']} clusters, {_share(clusters.get('noise_fraction'))} noise"
-            )
-    return [f"clusters: {'; '.join(parts)}"] if parts else []
+class MethodResult(NamedTuple):
+    """A method's inclusion at the longest horizon reported (``inclusion_<t>s``), its final area."""
+
+    method: str
+    horizon: str  # "4.8s"; "" when no inclusion is reported
+    inclusion: float | None
+    mean_final_area: float | None
 
 
-def method_lines(summary: Mapping[str, Any]) -> list[str]:
-    methods = summary.get("methods", {})
-    if not methods:
-        return []
-    lines = [
-        f"reachable sets over {summary.get('instances', '?')} instances (inclusion, mean final area):"
-    ]
-    for method, values in methods.items():
-        horizon, inclusion = _headline_inclusion(values)
-        lines.append(
-            f"  {method_label(method):<14} inclusion at {horizon or '?'} {_share(inclusion):>8}   "
-            f"mean final area {_area(values.get('mean_final_area')):>10}"
-        )
-    return lines
+@dataclass(frozen=True)
+class MethodResults:
+    """``evaluation_summary`` or ``reachability_summary``: instances and each method's result."""
+
+    instances: int | str
+    methods: list[MethodResult]
+
+    @classmethod
+    def from_report(cls, summary: Mapping[str, Any]) -> MethodResults:
+        methods = []
+        for method, values in summary.get("methods", {}).items():
+            keys = [k for k in values if k.startswith("inclusion_") and k.endswith("s")]
+            key = max(keys, key=lambda k: float(k[len("inclusion_") : -1]), default=None)
+            horizon, area = key[len("inclusion_") :] if key else "", values.get("mean_final_area")
+            methods.append(MethodResult(method, horizon, values.get(key), area))
+        return cls(summary.get("instances", "?"), methods)
+
+    def lines(self) -> list[str]:
+        if not self.methods:
+            return []
+        return [f"reachable sets over {self.instances} instances (inclusion, mean final area):"] + [
+            f"  {method_label(m.method):<14} inclusion at {m.horizon or '?'} "
+            f"{_shown(m.inclusion, 100, '%'):>8}   mean final area "
+            f"{_shown(m.mean_final_area, 1, 'm²'):>10}"
+            for m in self.methods
+        ]
 
 
 def summary_lines(record: RunRecord, error: BaseException | None = None) -> list[str]:
@@ -164,13 +230,16 @@ def summary_lines(record: RunRecord, error: BaseException | None = None) -> list
             f"MLflow run: {record.run_name} (id {record.run_id}, experiment {record.experiment_id})"
         )
     if "data_processing_report" in saved:
-        lines += data_lines(saved["data_processing_report"])
-    lines += encoder_lines(saved.get("training_history"), saved.get("learning_check_report"))
+        lines += DataReport.from_report(saved["data_processing_report"]).lines()
+    if saved.get("training_history"):
+        lines += TrainingHistory.from_report(saved["training_history"]).lines()
+    if saved.get("learning_check_report"):
+        lines += LearningCheck.from_report(saved["learning_check_report"]).lines()
     if "cluster_report" in saved:
-        lines += cluster_lines(saved["cluster_report"])
+        lines += ClusterReport.from_report(saved["cluster_report"]).lines()
     results = saved.get("evaluation_summary") or saved.get("reachability_summary")
     if results:
-        lines += method_lines(results)
+        lines += MethodResults.from_report(results).lines()
     table = next((record.files[d] for d in TABLE_I_DATASETS if d in record.files), None)
     if table:
         lines.append(f"Table I: {table}")
