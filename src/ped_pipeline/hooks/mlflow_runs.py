@@ -104,15 +104,18 @@ def append_note(client: MlflowClient, run_id: str, line: str) -> None:
     client.set_tag(run_id, MLFLOW_RUN_NOTE, f"{note}\n\n{line}" if note else line)
 
 
-class MlflowRunNameHook:
-    """Names the run before kedro-mlflow starts it (unless ``mlflow.yml`` gives a name)."""
+class ContextHook:
+    """A hook that reads the session's context in its later hooks."""
 
-    def __init__(self) -> None:
-        self._context = None
+    _context = None
 
     @hook_impl
     def after_context_created(self, context) -> None:
         self._context = context
+
+
+class MlflowRunNameHook(ContextHook):
+    """Names the run before kedro-mlflow starts it (unless ``mlflow.yml`` gives a name)."""
 
     @hook_impl(tryfirst=True)
     def before_pipeline_run(self, run_params: dict[str, Any], pipeline, catalog) -> None:
@@ -127,16 +130,9 @@ class MlflowRunNameHook:
         )
 
 
-class MlflowRunRecordHook:
+class MlflowRunRecordHook(ContextHook):
     """Once the run is started: every resolved parameter, the pipelines, environment and overrides
     as tags, and the experiment marked as a model-training experiment."""
-
-    def __init__(self) -> None:
-        self._context = None
-
-    @hook_impl
-    def after_context_created(self, context) -> None:
-        self._context = context
 
     @hook_impl(trylast=True)
     def before_pipeline_run(self, run_params: dict[str, Any], pipeline, catalog) -> None:

@@ -127,14 +127,6 @@ class ProvenanceHook:
             return
         MlflowClient().set_tag(self._run_id, OUTPUT_TAG + dataset_name, file_sha256(path))
 
-    @hook_impl
-    def after_pipeline_run(self, run_params, run_result, pipeline, catalog) -> None:
-        self._run_id = None
-
-    @hook_impl
-    def on_pipeline_error(self, error, run_params, pipeline, catalog) -> None:
-        self._run_id = None
-
     def _log_raw(self, dataset: RecordingsDataset, recordings: Mapping[str, Any]) -> None:
         raw_dir = dataset._describe()["path"]
         client = MlflowClient()

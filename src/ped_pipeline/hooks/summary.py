@@ -22,7 +22,7 @@ from kedro.framework.hooks import hook_impl
 from ped_pipeline.errors import UserError
 from ped_pipeline.selection.settings import method_label
 
-from .mlflow_runs import environment, pipeline_names
+from .mlflow_runs import ContextHook, environment, pipeline_names
 
 logger = logging.getLogger("ped_pipeline.summary")
 
@@ -282,17 +282,12 @@ def _display_path(path: Any, root: Path | None) -> str:
     return str(path)
 
 
-class RunSummaryHook:
+class RunSummaryHook(ContextHook):
     """Gathers a :class:`RunRecord` over a run and logs :func:`summary_lines` at its end."""
 
     def __init__(self) -> None:
         self.record = RunRecord()
         self._catalog = None
-        self._context = None
-
-    @hook_impl
-    def after_context_created(self, context) -> None:
-        self._context = context
 
     @hook_impl
     def before_pipeline_run(self, run_params: dict[str, Any], pipeline, catalog) -> None:
@@ -314,7 +309,8 @@ class RunSummaryHook:
     def after_dataset_saved(self, dataset_name: str, data: Any, node) -> None:
         if dataset_name in HEADLINE_DATASETS:
             self.record.saved[dataset_name] = data
-        filepath = self._filepath(dataset_name)
+        dataset = self._catalog.get(dataset_name) if self._catalog is not None else None
+        filepath = getattr(dataset, "_filepath", None)  # file datasets only (memory, metrics: none)
         if filepath is not None:
             self.record.files[dataset_name] = _display_path(filepath, self.record.project_path)
 
@@ -333,7 +329,3 @@ class RunSummaryHook:
     ) -> None:
         for line in summary_lines(self.record, error):
             logger.info(line)
-
-    def _filepath(self, dataset_name: str) -> Any:
-        dataset = self._catalog.get(dataset_name) if self._catalog is not None else None
-        return getattr(dataset, "_filepath", None)  # file datasets only (memory, metrics: none)

@@ -21,7 +21,7 @@ it is a bug to report.
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from typing import Any
 
 import click
@@ -68,6 +68,14 @@ def one_line(error: UserError) -> click.ClickException:
     return click.ClickException(error.message)
 
 
+def _in_one_line() -> Generator[None, Any, Any]:
+    """The body of a hook wrapper: the wrapped hooks' result, a UserError they raise in one line."""
+    try:
+        return (yield)
+    except UserError as error:
+        raise one_line(error) from error
+
+
 class UserErrorHook:
     """Turns a refused or failed run caused by the user into one line; a failed run's traceback goes
     to the log file."""
@@ -79,18 +87,12 @@ class UserErrorHook:
     # The checks before a run (parameter keys, MLflow store, data root, inputs) raise in these two.
     @hook_impl(wrapper=True)
     def after_context_created(self, context):
-        try:
-            return (yield)
-        except UserError as error:
-            raise one_line(error) from error
+        return (yield from _in_one_line())
 
     @hook_impl(wrapper=True)
     def before_pipeline_run(self, run_params: dict[str, Any], pipeline, catalog):
         self._inputs = set(pipeline.inputs())
-        try:
-            return (yield)
-        except UserError as error:
-            raise one_line(error) from error
+        return (yield from _in_one_line())
 
     @hook_impl
     def before_dataset_loaded(self, dataset_name: str, node) -> None:
