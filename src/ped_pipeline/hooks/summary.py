@@ -274,12 +274,7 @@ def reason(error: BaseException) -> str:
 
 def _display_path(path: Any, root: Path | None) -> str:
     path = Path(str(path))
-    if root is not None:
-        try:
-            return str(path.relative_to(root))
-        except ValueError:
-            pass
-    return str(path)
+    return str(path.relative_to(root) if root is not None and path.is_relative_to(root) else path)
 
 
 class RunSummaryHook(ContextHook):
@@ -315,17 +310,15 @@ class RunSummaryHook(ContextHook):
             self.record.files[dataset_name] = _display_path(filepath, self.record.project_path)
 
     @hook_impl
-    def on_node_error(self, error: Exception, node) -> None:  # pluggy passes what is named
+    def on_node_error(self, node) -> None:
         self.record.failed_node = node.name
 
     @hook_impl
-    def after_pipeline_run(self, run_params: dict[str, Any], run_result, pipeline, catalog) -> None:
+    def after_pipeline_run(self) -> None:  # pluggy passes the arguments a hook names
         for line in summary_lines(self.record):
             logger.info(line)
 
     @hook_impl
-    def on_pipeline_error(
-        self, error: Exception, run_params: dict[str, Any], pipeline, catalog
-    ) -> None:
+    def on_pipeline_error(self, error: Exception) -> None:
         for line in summary_lines(self.record, error):
             logger.info(line)
