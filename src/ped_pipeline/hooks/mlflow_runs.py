@@ -30,15 +30,8 @@ ENV_TAG = "ped_pipeline.env"
 OVERRIDES_TAG = "ped_pipeline.overrides"
 SEPARATOR = " · "
 MAX_RUN_NAME = 200
-SELECTORS = (
-    "tags",
-    "node_names",
-    "from_nodes",
-    "to_nodes",
-    "from_inputs",
-    "to_outputs",
-    "namespaces",
-)
+# The node selections of ``kedro run`` (``--tags``, ``--nodes``, …), as ``run_params`` names them.
+SELECTORS = "tags node_names from_nodes to_nodes from_inputs to_outputs namespaces".split()
 
 
 def flatten(params: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:

@@ -287,12 +287,11 @@ class RunSummaryHook(ContextHook):
     @hook_impl
     def before_pipeline_run(self, run_params: dict[str, Any], pipeline, catalog) -> None:
         run = mlflow.active_run()  # started by kedro-mlflow's before_pipeline_run, called first
+        project = run_params.get("project_path")
         self.record = RunRecord(
             env=environment(self._context) if self._context is not None else str(run_params["env"]),
             pipelines=pipeline_names(run_params),
-            project_path=Path(run_params["project_path"])
-            if run_params.get("project_path")
-            else None,
+            project_path=Path(project) if project else None,
             run_id=run.info.run_id if run else None,
             run_name=run.info.run_name if run else None,
             experiment_id=run.info.experiment_id if run else None,
