@@ -240,15 +240,13 @@ def summary_lines(record: RunRecord, error: BaseException | None = None) -> list
     results = saved.get("evaluation_summary") or saved.get("reachability_summary")
     if results:
         lines += MethodResults.from_report(results).lines()
-    table = next((record.files[d] for d in TABLE_I_DATASETS if d in record.files), None)
-    if table:
-        lines.append(f"Table I: {table}")
-    reports = [record.files[d] for d in REPORT_DATASETS if d in record.files]
-    if reports:
-        lines.append("reports: " + ", ".join(reports))
-    figures = [f for f in record.files.values() if f.endswith(FIGURE_SUFFIXES)]
-    if figures:
-        lines.append("figures: " + ", ".join(figures))
+    files = record.files  # display paths: never empty
+    listed = {
+        "Table I": [files[d] for d in TABLE_I_DATASETS if d in files][:1],
+        "reports": [files[d] for d in REPORT_DATASETS if d in files],
+        "figures": [f for f in files.values() if f.endswith(FIGURE_SUFFIXES)],
+    }
+    lines += [f"{label}: {', '.join(paths)}" for label, paths in listed.items() if paths]
     if record.run_id and record.tracking_uri:
         lines.append(f"open it: mlflow ui --backend-store-uri {record.tracking_uri}")
         lines.append(
