@@ -1,7 +1,17 @@
-"""Shared fixtures: an offline, isolated MLflow store and a project copy run on the SinD sample."""
+"""Shared fixtures: an offline, isolated MLflow store; the data_processing outputs of the SinD sample
+and of a small demo, computed in this process by the core (unit tests); and project copies run
+through Kedro (integration tests).
+
+Two tiers (docs/testing.md): a test that starts a Kedro session or any subprocess (``kedro run``,
+the CLI, ``mlflow models serve``, a notebook, Ray) is marked ``integration``; every other test is
+a unit test and runs in ``python -m pytest -m "not integration"``. Both rules are checked here: a
+test that asks for a Kedro fixture (:data:`KEDRO_FIXTURES`) without the mark stops the collection,
+and an unmarked test that starts a subprocess or a Kedro session fails, naming the mark.
+"""
 
 from __future__ import annotations
 
+import io
 import os
 import shutil
 import subprocess
@@ -13,6 +23,7 @@ from types import SimpleNamespace
 
 import pandas as pd
 import pytest
+from omegaconf import OmegaConf
 
 # Before anything imports kedro or mlflow: no telemetry, and a throw-away tracking store.
 os.environ["KEDRO_DISABLE_TELEMETRY"] = "1"
@@ -33,6 +44,43 @@ LAYERS = (
     "08_reporting",
 )
 
+# Fixtures that run Kedro (a session in a subprocess) or hand a test a project to run it in.
+KEDRO_FIXTURES = {"project_copy", "new_project", "run_kedro", "demo_processed", "sind_processed"}
+INTEGRATION = "integration"
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """A test that uses a Kedro fixture must be marked integration (so that the fast tier,
+    ``-m "not integration"``, never starts a Kedro run)."""
+    unmarked = [
+        f"{item.nodeid} (uses {', '.join(sorted(KEDRO_FIXTURES & set(item.fixturenames)))})"
+        for item in items
+        if KEDRO_FIXTURES & set(getattr(item, "fixturenames", ()))
+        and item.get_closest_marker(INTEGRATION) is None
+    ]
+    if unmarked:
+        raise pytest.UsageError(
+            "tests that use a Kedro fixture must be marked @pytest.mark.integration "
+            "(docs/testing.md): " + "; ".join(unmarked)
+        )
+
+
+@pytest.fixture(autouse=True)
+def _unit_tests_start_no_process(request: pytest.FixtureRequest, monkeypatch) -> None:
+    """In a test not marked integration, starting a subprocess or a Kedro session fails."""
+    if request.node.get_closest_marker(INTEGRATION) is not None:
+        return
+
+    def refuse(*args, **kwargs):
+        raise AssertionError(
+            f"{request.node.nodeid} starts a subprocess or a Kedro session: mark it "
+            "@pytest.mark.integration, or give it its inputs from the core (docs/testing.md)"
+        )
+
+    monkeypatch.setattr(subprocess.Popen, "_execute_child", refuse)
+    monkeypatch.setattr("kedro.framework.session.KedroSession.create", refuse)
+
 
 @pytest.fixture(scope="session")
 def sind_root() -> Path:
@@ -40,6 +88,114 @@ def sind_root() -> Path:
     if not SIND.is_dir():
         pytest.fail(f"the SinD sample is missing at {SIND}")
     return SIND
+
+
+# A small demo: 40 pedestrians in 2 recordings of 5 min (~300 chunks).
+SMALL_DEMO = "demo.n_pedestrians=40,demo.n_recordings=2,demo.recording_duration_s=300"
+
+
+def runtime_params(params: str) -> dict:
+    """``--params`` of ``kedro run`` as Kedro parses them (``a.b=1,c=x`` → nested, typed)."""
+    return OmegaConf.to_container(OmegaConf.from_dotlist(params.split(",")))
+
+
+def project_parameters(env: str, runtime: dict) -> dict:
+    """The parameters ``kedro run --env=<env>`` of this project resolves, ``runtime`` on top."""
+    from kedro.config import OmegaConfigLoader
+
+    from ped_pipeline.settings import CONFIG_LOADER_ARGS
+
+    loader = OmegaConfigLoader(
+        str(PROJECT_ROOT / "conf"), **{**CONFIG_LOADER_ARGS, "runtime_params": runtime}, env=env
+    )
+    return loader["parameters"]
+
+
+def read_back(table: pd.DataFrame) -> pd.DataFrame:
+    """``table`` as the next stage gets it: saved to Parquet and loaded (the catalog's datasets)."""
+    buffer = io.BytesIO()
+    table.to_parquet(buffer)
+    return pd.read_parquet(buffer)
+
+
+def data_processing_in_process(raw_dir: Path, params: dict) -> SimpleNamespace:
+    """What the data_processing pipeline gives for the recordings below ``raw_dir``, from the core
+    functions its nodes call (pipelines/data_processing/nodes.py), with no Kedro session."""
+    from ped_pipeline.datasets.recordings import RecordingsDataset
+    from ped_pipeline.settings import RAW_TRACK_FILE
+    from ped_pipeline.trajectories import (
+        ChunkingSettings,
+        IngestSettings,
+        chunk_tracks,
+        drop_stationary,
+        ingest_recordings,
+        split_tracks,
+    )
+
+    settings = IngestSettings.from_params(
+        **{k: params[k] for k in ("raw_format", "frame_rate", "dt", "strict", "ingest")}
+    )
+    chunking = ChunkingSettings.from_params(params["chunking"])
+    suffix = RAW_TRACK_FILE[settings.raw_format]
+    ingested, quarantine, _ = ingest_recordings(
+        RecordingsDataset(str(raw_dir), suffix).load(),
+        settings,
+        intersections=params["intersections"],
+        suffix=suffix,
+    )
+    tracks, _ = drop_stationary(
+        ingested, params["filter"]["stationary_rule"], params["filter"]["max_speed_below"]
+    )
+    chunks, _ = chunk_tracks(tracks, chunking.chunk_length, chunking.min_chunk_length)
+    split = params["split"]
+    track_split = split_tracks(
+        chunks.drop_duplicates("track_id"),
+        split["fractions"],
+        split["seed"],
+        split["test_recordings"] or (),
+    )
+    return SimpleNamespace(
+        tracks=read_back(tracks),
+        chunks=read_back(chunks),
+        track_split=read_back(track_split),
+        quarantine=read_back(quarantine),
+    )
+
+
+@pytest.fixture(scope="session")
+def sind_in_process(sind_root: Path) -> SimpleNamespace:
+    """The SinD sample's tracks, chunks, track_split and quarantine, as ``kedro run --env=sind
+    --pipelines=data_processing`` writes them (``sind_processed``), computed in this process."""
+    return data_processing_in_process(
+        sind_root, project_parameters("sind", {"raw_dir": str(sind_root)})
+    )
+
+
+@pytest.fixture(scope="session")
+def demo_in_process(tmp_path_factory) -> SimpleNamespace:
+    """The small demo (:data:`SMALL_DEMO`) generated and processed in this process, as ``kedro run
+    --pipelines=demo_data,data_processing`` gives it (``demo_processed``): its tracks, chunks,
+    track_split, quarantine and ground truth per chunk, and ``params`` (:data:`SMALL_DEMO`)."""
+    from ped_pipeline.datasets.recordings import RecordingsDataset
+    from ped_pipeline.demo import DemoConfig, generate_demo
+
+    # The demo's recordings in SinD's columns, and its truth per chunk, are made by these nodes only.
+    from ped_pipeline.pipelines.demo_data.nodes import (
+        KEDRO_ONLY,
+        demo_ground_truth,
+        demo_recordings,
+    )
+
+    params = project_parameters("base", runtime_params(SMALL_DEMO))
+    demo = {k: v for k, v in params["demo"].items() if k not in KEDRO_ONLY}
+    tracks = generate_demo(DemoConfig.from_params(demo)).tracks
+    raw = tmp_path_factory.mktemp("demo") / "01_raw" / "demo"
+    RecordingsDataset(str(raw)).save(demo_recordings(tracks, str(raw), str(raw)))
+    _, ground_truth = demo_ground_truth(tracks, params["chunking"])
+    processed = data_processing_in_process(raw, params)
+    return SimpleNamespace(
+        **vars(processed), ground_truth=read_back(ground_truth), params=SMALL_DEMO
+    )
 
 
 def copy_project(target: Path) -> Path:
@@ -102,9 +258,6 @@ def processed(project: Path, data: Path, **extra) -> SimpleNamespace:
         **extra,
     )
 
-
-# A small demo: 40 pedestrians in 2 recordings of 5 min (~300 chunks).
-SMALL_DEMO = "demo.n_pedestrians=40,demo.n_recordings=2,demo.recording_duration_s=300"
 
 # A tiny encoder: the runs here test what surrounds training, not training.
 TINY_TRAIN = (

@@ -14,6 +14,8 @@ from mlflow.tracking import MlflowClient
 
 from ped_pipeline.selection.settings import METHOD_LABELS
 
+pytestmark = pytest.mark.integration  # a real kedro run
+
 METHOD_IDS = {"baseline", "labeling", "raw_clusters", "transformer_clusters", "physics"}
 
 
@@ -28,7 +30,6 @@ def _without_method(key: str) -> str:
     return ".".join(part for part in key.split(".") if part not in METHOD_IDS)
 
 
-@pytest.mark.slow
 def test_a_demo_run_logs_each_fact_once(project_copy, run_kedro, tmp_path, monkeypatch):
     store = f"sqlite:///{tmp_path / 'metrics.db'}"
     monkeypatch.setenv("MLFLOW_TRACKING_URI", store)

@@ -10,6 +10,8 @@ import pytest
 from conftest import SMALL_DEMO
 from mlflow.tracking import MlflowClient
 
+pytestmark = pytest.mark.integration  # real kedro runs in project copies
+
 SIND_STAGES = (
     "data_processing",
     "train",
@@ -57,7 +59,6 @@ def test_real_recordings_never_get_the_demo(project_copy, run_kedro, sind_root):
     assert not any((project_copy / "data").rglob("*.*"))
 
 
-@pytest.mark.slow
 def test_sind_stages_run_one_by_one_without_the_demo(project_copy, run_kedro, sind_root):
     for stage in SIND_STAGES:
         run_kedro(
@@ -73,7 +74,6 @@ def test_sind_stages_run_one_by_one_without_the_demo(project_copy, run_kedro, si
     assert [p for p in data.rglob("*") if "demo" in p.name] == []
 
 
-@pytest.mark.slow
 def test_kedro_viz_shows_stages_layers_and_every_dataset(project_copy, run_kedro):
     run_kedro(project_copy, "run", "--pipelines=demo", f"--params={SMALL_DEMO},train.max_epochs=2")
     run_kedro(project_copy, "viz", "build", "--include-previews")

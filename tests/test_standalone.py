@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import subprocess
 
+import pytest
 from conftest import PROJECT_ROOT, SIND
+
+pytestmark = pytest.mark.integration  # git in a subprocess
 
 OUTSIDE = "\\.\\./" + "shared"  # written in two parts so that this file does not match itself
 

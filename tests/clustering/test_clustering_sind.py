@@ -1,4 +1,4 @@
-"""The raw space on the real SinD sample (the ``sind_processed`` fixture), paper settings."""
+"""The raw space on the real SinD sample (the ``sind_in_process`` fixture), paper settings."""
 
 from pathlib import Path
 
@@ -27,22 +27,22 @@ PARAMS = yaml.safe_load(
 
 
 @pytest.fixture(scope="module")
-def sind_raw(sind_processed):
-    history = chunk_history(sind_processed.chunks, sind_processed.track_split)
-    table, _ = fit_raw_space(sind_processed.chunks, history, PARAMS)
+def sind_raw(sind_in_process):
+    history = chunk_history(sind_in_process.chunks, sind_in_process.track_split)
+    table, _ = fit_raw_space(sind_in_process.chunks, history, PARAMS)
     vectors = table[list(FEATURES)].to_numpy()
     in_history = history["in_history"].to_numpy()
     labels = fit_history(vectors, in_history, PARAMS["hdbscan"])
     return history, vectors, in_history, labels
 
 
-def test_every_sind_history_chunk_is_labelled_once_and_test_never_fitted(sind_raw, sind_processed):
+def test_every_sind_history_chunk_is_labelled_once_and_test_never_fitted(sind_raw, sind_in_process):
     history, _, in_history, labels = sind_raw
     assert history["chunk_id"].is_unique
-    assert len(history) == sind_processed.chunks["chunk_id"].nunique()
+    assert len(history) == sind_in_process.chunks["chunk_id"].nunique()
     assert in_history.any() and (~in_history).any()
     assert (labels[in_history] >= NOISE).all() and (labels[~in_history] == NOT_FITTED).all()
-    test_tracks = set(sind_processed.track_split.query("split == 'test'")["track_id"])
+    test_tracks = set(sind_in_process.track_split.query("split == 'test'")["track_id"])
     assert set(history.loc[~in_history, "track_id"]) == test_tracks & set(history["track_id"])
     assert (labels[in_history] >= 0).any(), "the paper's settings find no cluster on the sample"
 

@@ -35,8 +35,8 @@ SCENARIOS = {
 
 
 @pytest.fixture(scope="module")
-def sind(sind_processed, sind_root):
-    chunks, split = sind_processed.chunks, sind_processed.track_split
+def sind(sind_in_process, sind_root):
+    chunks, split = sind_in_process.chunks, sind_in_process.track_split
     tiny = {
         **TRAIN,
         "max_epochs": 1,
@@ -58,7 +58,7 @@ def sind(sind_processed, sind_root):
     return {
         "chunks": chunks,
         "split": split,
-        "instances": build_instances(sind_processed.tracks, None),
+        "instances": build_instances(sind_in_process.tracks, None),
         "embeddings": embeddings,
         "labels": labels,
         "options": ReachabilityOptions(**params["options"]),

@@ -24,7 +24,7 @@ from hook_runs import SMALL_DEMO, TINY_TRAIN, copy_project, kedro_env, kedro_in,
 
 from ped_pipeline.hooks.data_root import WAIT_VARIABLE
 
-pytestmark = pytest.mark.slow  # real kedro runs (about 7 min on 2 free cores)
+pytestmark = pytest.mark.integration  # real kedro runs (about 7 min on 2 free cores)
 
 TRAINING_STARTS = "Running node: train_encoder_node"
 LONG_TRAIN = f"--params={TINY_TRAIN},train.max_epochs=100000"  # patience 0: trains until killed

@@ -6,6 +6,7 @@ from __future__ import annotations
 import sqlite3
 from pathlib import Path
 
+import pytest
 from hook_runs import SMALL_DEMO, copy_project, kedro_in, runs, start_kedro, store_uri
 from mlflow.tracking import MlflowClient
 
@@ -19,6 +20,7 @@ def test_sqlite_paths_are_relative_to_the_project():
     assert sqlite_path("http://127.0.0.1:5000", project) is None
 
 
+@pytest.mark.integration
 def test_two_first_runs_at_once_share_one_fresh_store(tmp_path: Path):
     # Two project copies (their data apart), one store that does not exist yet.
     uri = store_uri(tmp_path / "store")
@@ -36,6 +38,7 @@ def test_two_first_runs_at_once_share_one_fresh_store(tmp_path: Path):
     assert leftover_migration_tables(tmp_path / "store" / "mlflow.db") == []
 
 
+@pytest.mark.integration
 def test_a_half_migrated_store_is_refused_in_one_line_and_the_line_recovers_it(tmp_path: Path):
     project = copy_project(tmp_path / "project")
     db = tmp_path / "store" / "mlflow.db"

@@ -52,6 +52,7 @@ def last_line(result) -> str:
     return result.stderr.strip().splitlines()[-1]
 
 
+@pytest.mark.integration
 def test_a_misspelled_params_key_is_refused_before_any_run(project):
     path, uri = project
     result = kedro_in(path, uri, "run", "--pipelines=data_processing", "--params=raw_dri=/x")
@@ -61,6 +62,7 @@ def test_a_misspelled_params_key_is_refused_before_any_run(project):
     assert runs(MlflowClient(uri)) == []  # refused before kedro-mlflow opened a run
 
 
+@pytest.mark.integration
 def test_unknown_keys_of_an_environment_file_are_refused(project):
     path, uri = project
     (path / "conf" / "local" / "parameters.yml").write_text(

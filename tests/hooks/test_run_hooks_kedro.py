@@ -16,6 +16,8 @@ from mlflow.tracking import MlflowClient
 from ped_pipeline.hooks.mlflow_runs import EXPERIMENT_KIND_TAG, MODEL_TRAINING, PIPELINES_TAG
 from ped_pipeline.hooks.summary import RULE
 
+pytestmark = pytest.mark.integration  # real kedro runs
+
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 SMALL_DEMO = "demo.n_pedestrians=40,demo.n_recordings=2,demo.recording_duration_s=300"
 
@@ -46,7 +48,6 @@ def _run(project: Path, env: dict, *args: str) -> subprocess.CompletedProcess:
     )
 
 
-@pytest.mark.slow
 def test_runs_end_with_a_summary_log_quietly_and_record_comparable_mlflow_runs(
     project_copy, tmp_path
 ):

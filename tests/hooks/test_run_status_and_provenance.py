@@ -111,6 +111,7 @@ def history(tmp_path_factory) -> SimpleNamespace:
     )
 
 
+@pytest.mark.integration
 def test_a_dead_process_is_told_from_a_live_one():
     sleeper = subprocess.Popen(["sleep", "60"])
     identity = process_identity(sleeper.pid)
@@ -145,6 +146,7 @@ def test_a_forked_worker_keeps_the_default_behaviour_on_signals():
     assert worker.exitcode == -signal.SIGTERM  # terminated by the signal, as without the hook
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("signame", ["SIGINT", "SIGTERM"])
 def test_an_interrupted_run_is_killed_with_its_reason(history, signame):
     run = history.interrupted[signame]
@@ -153,6 +155,7 @@ def test_an_interrupted_run_is_killed_with_its_reason(history, signame):
     assert f"Ended: KILLED, interrupted by {signame}" in run.data.tags["mlflow.note.content"]
 
 
+@pytest.mark.integration
 def test_a_run_whose_process_died_is_marked_killed_at_the_next_start(history):
     run = history.interrupted["SIGKILL"]
     assert run.info.status == "KILLED"
@@ -162,6 +165,7 @@ def test_a_run_whose_process_died_is_marked_killed_at_the_next_start(history):
     assert all(r.info.status != "RUNNING" for group in history.runs.values() for r in group)
 
 
+@pytest.mark.integration
 def test_the_raw_data_a_run_read_is_recorded(history):
     [run] = history.runs["data_processing+demo_data"]
     raw = history.project / "data" / "01_raw" / "demo"
@@ -177,6 +181,7 @@ def test_the_raw_data_a_run_read_is_recorded(history):
     assert run.data.tags["mlflow.source.git.commit"] == git(history.project, "rev-parse", "HEAD")
 
 
+@pytest.mark.integration
 def test_embed_names_the_runs_that_wrote_what_it_read(history):
     [embed] = history.runs["embed"]
     [trained, *_] = history.runs["train"]  # the finished one, first

@@ -53,6 +53,7 @@ def test_an_unreadable_input_is_the_users_a_dataset_bug_is_not():
     assert hook.user_error(failed_load(FileNotFoundError("chunks.parquet"))) is None
 
 
+@pytest.mark.integration
 def test_a_bad_parameter_ends_with_one_line_and_the_traceback_in_the_log_file(project):
     path, uri = project
     result = kedro_in(

@@ -11,6 +11,8 @@ import nbformat
 import pytest
 from nbclient import NotebookClient
 
+pytestmark = pytest.mark.integration  # a kedro run, then the notebook in a kernel
+
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 SMALL_RUN = (
     "demo.n_pedestrians=40,demo.n_recordings=2,demo.recording_duration_s=300,"
@@ -18,7 +20,6 @@ SMALL_RUN = (
 )
 
 
-@pytest.mark.slow
 def test_reachable_sets_notebook_draws_an_instance_of_a_finished_run(project_copy, run_kedro):
     run_kedro(project_copy, "run", "--pipelines=demo", f"--params={SMALL_RUN}")
     notebooks = project_copy / "notebooks"

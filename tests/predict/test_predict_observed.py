@@ -144,6 +144,7 @@ def test_geojson_polygons_follow_the_zonotope_vertices() -> None:
     assert second["geometry"]["type"] == "LineString"
 
 
+@pytest.mark.integration
 def test_cli_help_and_one_line_errors(tmp_path: Path) -> None:
     def cli(*args: str) -> subprocess.CompletedProcess:
         return subprocess.run(

@@ -24,7 +24,8 @@ from ped_pipeline.predict import Observed, PredictInputError, read_track_file
 from ped_pipeline.predict.bundle import read_bundle
 from ped_pipeline.predict.predictor import MODEL_NAME, Predictor
 
-pytestmark = pytest.mark.slow
+pytestmark = pytest.mark.integration  # kedro runs, the CLI and mlflow models serve
+
 
 SIND_FILE = Path("Changchun/changchun_pudong_507_009/Ped_smoothed_tracks.csv")
 FEATURES = ["x", "y", "vx", "vy", "ax", "ay"]

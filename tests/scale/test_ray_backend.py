@@ -31,12 +31,12 @@ REACHABILITY = yaml.safe_load((ROOT / "conf/base/parameters_reachability.yml").r
 
 
 def _reachable_sets(
-    sind_processed, sind_root: Path, backend: str, resources, **settings
+    sind_in_process, sind_root: Path, backend: str, resources, **settings
 ) -> pd.DataFrame:
-    chunks, split = sind_processed.chunks, sind_processed.track_split
+    chunks, split = sind_in_process.chunks, sind_in_process.track_split
     regions = {"Changchun": {"regions": str(ROOT / "conf/sind/regions/Changchun.geojson")}}
     return run_methods(
-        build_instances(sind_processed.tracks, None),
+        build_instances(sind_in_process.tracks, None),
         chunks,
         split,
         label_chunks(chunks, intersection_regions(regions, sind_root, ROOT)),
@@ -55,14 +55,15 @@ def _reachable_sets(
     )
 
 
-def test_ray_backend_gives_the_process_pools_reachable_sets_row_for_row(sind_processed, sind_root):
-    split = sind_processed.track_split
+@pytest.mark.integration
+def test_ray_backend_gives_the_process_pools_reachable_sets_row_for_row(sind_in_process, sind_root):
+    split = sind_in_process.track_split
     resources = cluster_resources(
         method_params={}, cluster_params=CLUSTER, embeddings=None, track_split=split, cv_folds=3
     )
     methods_ = {"methods": ["baseline", "labeling", "raw_clusters", "physics"], "cv_folds": 3}
-    pool = _reachable_sets(sind_processed, sind_root, "process", resources, **methods_)
-    ray = _reachable_sets(sind_processed, sind_root, "ray", resources, **methods_)
+    pool = _reachable_sets(sind_in_process, sind_root, "process", resources, **methods_)
+    ray = _reachable_sets(sind_in_process, sind_root, "ray", resources, **methods_)
     # every instance of Changchun's 3 folds × 4 methods, some served by per-fold cluster spaces
     assert len(pool) == 4 * pool["instance_id"].nunique() > 100
     assert (pool.loc[pool["method"] == "raw_clusters", "status"] == "ok").mean() > 0.5
@@ -70,12 +71,13 @@ def test_ray_backend_gives_the_process_pools_reachable_sets_row_for_row(sind_pro
     pd.testing.assert_frame_equal(pool.drop(columns="time_s"), ray.drop(columns="time_s"))
 
 
+@pytest.mark.integration
 def test_ray_backend_serves_the_cluster_stages_index_loaded_from_its_file(
-    sind_processed, sind_root, tmp_path
+    sind_in_process, sind_root, tmp_path
 ):
     # without CV the cluster stage's index serves: here saved and loaded as the catalog does
     # (memory-mapped from its file), so the Ray workers get it from a file of their own
-    chunks, split = sind_processed.chunks, sind_processed.track_split
+    chunks, split = sind_in_process.chunks, sind_in_process.track_split
     _, raw = fit_raw_space(chunks, chunk_history(chunks, split), CLUSTER)
     AnnoyIndexDataset(str(tmp_path / "raw.ann")).save(raw.index)
     index = AnnoyIndexDataset(str(tmp_path / "raw.ann")).load()
@@ -89,8 +91,8 @@ def test_ray_backend_serves_the_cluster_stages_index_loaded_from_its_file(
         cv_folds=None,
     )
     only = {"methods": ["raw_clusters", "physics"]}
-    pool = _reachable_sets(sind_processed, sind_root, "process", resources, **only)
-    ray = _reachable_sets(sind_processed, sind_root, "ray", resources, **only)
+    pool = _reachable_sets(sind_in_process, sind_root, "process", resources, **only)
+    ray = _reachable_sets(sind_in_process, sind_root, "ray", resources, **only)
     assert {r["source"] for r in resources.fold_log} == {"cluster stage"}
     assert (pool.loc[pool["method"] == "raw_clusters", "status"] == "ok").mean() > 0.5
     pd.testing.assert_frame_equal(pool.drop(columns="time_s"), ray.drop(columns="time_s"))

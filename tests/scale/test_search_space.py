@@ -84,12 +84,12 @@ def test_trial_values_go_into_copies_of_the_parameters():
     assert not in_space(space, {"train.model.dropout": 0.11, "train.masking.ratio": 0.1})
 
 
-def test_the_calibrated_area_objective_sees_no_test_track(demo_processed):
-    split = demo_processed.track_split
+def test_the_calibrated_area_objective_sees_no_test_track(demo_in_process):
+    split = demo_in_process.track_split
     test_tracks = set(split.loc[split["split"] == "test", "track_id"])
     assert test_tracks
-    instances = build_instances(demo_processed.tracks, None)
-    data = search_data(demo_processed.chunks, split, instances, BASE["train"], "calibrated_area")
+    instances = build_instances(demo_in_process.tracks, None)
+    data = search_data(demo_in_process.chunks, split, instances, BASE["train"], "calibrated_area")
     assert not set(data.training.track_id) & test_tracks
     assert not set(data.chunks["track_id"]) & test_tracks
     assert not set(data.instances["track_id"]) & test_tracks

@@ -20,6 +20,8 @@ from conftest import TINY_TRAIN, copy_project, kedro_env, kedro_in, store_uri
 
 from ped_pipeline.scale.search import TuneSettings, in_space, run_search, search_data
 
+pytestmark = pytest.mark.integration  # kedro runs and a local Ray cluster
+
 ROOT = Path(__file__).resolve().parents[2]
 BASE = {
     section: yaml.safe_load((ROOT / f"conf/base/parameters_{section}.yml").read_text())[section]
@@ -114,7 +116,7 @@ def test_the_best_params_lie_in_the_space_and_kedro_run_config_takes_them(search
     assert train_params["model"]["d_model"] == BASE["train"]["model"]["d_model"]
 
 
-def test_a_failing_trial_is_recorded_failed_and_the_search_ends_normally(demo_processed, tmp_path):
+def test_a_failing_trial_is_recorded_failed_and_the_search_ends_normally(demo_in_process, tmp_path):
     # n_heads = 3 does not divide d_model = 16: the encoder refuses it, so that trial raises
     uri = store_uri(tmp_path)
     mlflow.set_tracking_uri(uri)
@@ -137,7 +139,7 @@ def test_a_failing_trial_is_recorded_failed_and_the_search_ends_normally(demo_pr
     )
     base = {**{k: BASE[k] for k in ("cluster", "reachability", "evaluation")}, "train": train}
     data = search_data(
-        demo_processed.chunks, demo_processed.track_split, None, train, settings.objective
+        demo_in_process.chunks, demo_in_process.track_split, None, train, settings.objective
     )
     outcome = run_search(
         settings,

@@ -233,8 +233,8 @@ embeddings:
 """
 
 
-@pytest.mark.slow
-def test_kedro_run_cluster_on_sind(sind_processed, project_copy, run_kedro):
+@pytest.mark.integration
+def test_kedro_run_cluster_on_sind(sind_in_process, project_copy, run_kedro):
     """``kedro run --pipelines=cluster`` on the SinD sample: files, MLflow run, no ground truth
     (none is read: the stage has no ground-truth input)."""
     env = project_copy / "conf" / "cluster_itest"
@@ -246,9 +246,9 @@ def test_kedro_run_cluster_on_sind(sind_processed, project_copy, run_kedro):
     data = project_copy / "data" / "cluster_itest"
     for layer in ("05_model_input", "06_models", "07_model_output", "08_reporting"):
         (data / layer).mkdir(parents=True)
-    sind_processed.chunks.to_parquet(data / "05_model_input" / "chunks.parquet")
-    sind_processed.track_split.to_parquet(data / "05_model_input" / "track_split.parquet")
-    _stand_in_embeddings(sind_processed.chunks).to_parquet(
+    sind_in_process.chunks.to_parquet(data / "05_model_input" / "chunks.parquet")
+    sind_in_process.track_split.to_parquet(data / "05_model_input" / "track_split.parquet")
+    _stand_in_embeddings(sind_in_process.chunks).to_parquet(
         data / "07_model_output" / "embeddings.parquet"
     )
 
@@ -256,7 +256,7 @@ def test_kedro_run_cluster_on_sind(sind_processed, project_copy, run_kedro):
 
     labels = pd.read_parquet(data / "07_model_output" / "cluster_labels.parquet")
     assert (
-        labels["chunk_id"].is_unique and len(labels) == sind_processed.chunks["chunk_id"].nunique()
+        labels["chunk_id"].is_unique and len(labels) == sind_in_process.chunks["chunk_id"].nunique()
     )
     history = labels["in_history"]
     for space in ("raw", "transformer"):
@@ -284,16 +284,15 @@ def test_kedro_run_cluster_on_sind(sind_processed, project_copy, run_kedro):
     assert {"cluster_report.json", "raw_pca.png", "transformer_pca.png"} <= artifacts
 
 
-@pytest.mark.slow
-def test_small_demo_clusters_beat_a_random_relabelling(demo_processed):
-    """The cluster pipeline on the small demo (``demo_processed``) and
+def test_small_demo_clusters_beat_a_random_relabelling(demo_in_process):
+    """The cluster pipeline on the small demo (``demo_in_process``) and
     its ground truth (the cluster run through Kedro is the SinD test above)."""
-    chunks = demo_processed.chunks
+    chunks = demo_in_process.chunks
     demo = {
         "chunks": chunks,
-        "track_split": demo_processed.track_split,
+        "track_split": demo_in_process.track_split,
         "embeddings": _stand_in_embeddings(chunks),
-        "demo_ground_truth_chunks": demo_processed.ground_truth,
+        "demo_ground_truth_chunks": demo_in_process.ground_truth,
     }
     # ~280 history chunks: min_samples 30 finds no cluster there (the default demo of ~1,500
     # history chunks gives 12 with the paper's settings); 10 keeps the test small.

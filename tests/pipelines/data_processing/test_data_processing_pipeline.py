@@ -84,6 +84,7 @@ def test_pipeline_in_memory_on_sind_files(sind_root, tmp_path):
     assert out["data_processing_metrics"]["chunks"]["value"] == report["chunking"]["chunks"]
 
 
+@pytest.mark.integration
 def test_sind_environment_end_to_end(sind_processed, sind_root):
     chunks, split, tracks = sind_processed.chunks, sind_processed.track_split, sind_processed.tracks
     for path in sorted(sind_root.rglob("Ped_smoothed_tracks.csv")):
@@ -121,6 +122,7 @@ def test_sind_environment_end_to_end(sind_processed, sind_root):
     assert int((~chunks["is_padding"]).sum()) == rows_in - 1
 
 
+@pytest.mark.integration
 def test_unseen_recording_and_xy_folder_ingest_without_code_change(
     project_copy, run_kedro, sind_root, tmp_path
 ):
@@ -156,6 +158,7 @@ def test_unseen_recording_and_xy_folder_ingest_without_code_change(
     np.testing.assert_allclose(speed.to_numpy(), [1.3, 1.1], rtol=1e-3)
 
 
+@pytest.mark.integration
 def test_bad_raw_dir_and_strict_mode_give_clear_messages(project_copy, run_kedro, tmp_path):
     missing = run_kedro(
         project_copy,
@@ -227,6 +230,7 @@ def edit(lines: list[str], line: int, column: str, value: str) -> list[str]:
     return out
 
 
+@pytest.mark.integration
 def test_crafted_recordings_through_the_cli_lose_no_row(
     project_copy, run_kedro, sind_root, tmp_path
 ):
@@ -286,6 +290,7 @@ def test_crafted_recordings_through_the_cli_lose_no_row(
     assert "2 recording(s) without a pedestrian row: A/cars, A/header_only" in said
 
 
+@pytest.mark.integration
 def test_user_errors_stop_the_run_naming_the_parameter_or_files(
     project_copy, run_kedro, sind_root, tmp_path
 ):

@@ -176,7 +176,7 @@ def test_same_seed_gives_byte_identical_files_and_raw_dir_elsewhere_is_refused(
     assert not elsewhere.exists()
 
 
-@pytest.mark.slow
+@pytest.mark.integration
 def test_kedro_run_generates_the_demo_through_the_catalog(project_copy, run_kedro):
     params = ",".join(f"demo.{k}={v}" for k, v in SMALL.items())
     run_kedro(project_copy, "run", "--pipelines=demo_data", f"--params={params}")

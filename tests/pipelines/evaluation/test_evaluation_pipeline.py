@@ -9,6 +9,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
+from conftest import SMALL_DEMO
 from matplotlib.figure import Figure
 from mlflow.tracking import MlflowClient
 
@@ -148,13 +149,14 @@ def test_scenarios_without_their_tracks_stop_with_one_line():
     assert "\n" not in str(error.value)
 
 
-def test_paper_environment_end_to_end_on_a_small_demo(project_copy, run_kedro, demo_processed):
+@pytest.mark.integration
+def test_paper_environment_end_to_end_on_a_small_demo(project_copy, run_kedro):
     run_kedro(
         project_copy,
         "run",
         "--env=paper",
         "--pipelines=demo",
-        f"--params={demo_processed.params},{TINY}",
+        f"--params={SMALL_DEMO},{TINY}",
     )
     data = project_copy / "data" / "paper"
     report = data / "08_reporting"

@@ -5,9 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+import pytest
+from conftest import SMALL_DEMO
 from mlflow.tracking import MlflowClient
 
 from ped_pipeline.reachability.zonotope import GAUGE_INSIDE_TOL
+
+pytestmark = pytest.mark.integration  # real kedro runs
 
 NO_CV = (
     "train.max_epochs=1,train.model.d_model=16,train.model.n_heads=4,train.model.n_layers=1,"
@@ -24,8 +28,8 @@ CALIBRATION_REPORTS = (
 )
 
 
-def test_a_cv_run_writes_every_calibration_output(project_copy, run_kedro, demo_processed):
-    run_kedro(project_copy, "run", "--pipelines=demo", f"--params={demo_processed.params},{TINY}")
+def test_a_cv_run_writes_every_calibration_output(project_copy, run_kedro):
+    run_kedro(project_copy, "run", "--pipelines=demo", f"--params={SMALL_DEMO},{TINY}")
     data = project_copy / "data"
     report = data / "08_reporting"
     for name in CALIBRATION_REPORTS:
@@ -51,9 +55,9 @@ def test_a_cv_run_writes_every_calibration_output(project_copy, run_kedro, demo_
     }
 
 
-def test_a_run_without_cv_writes_every_calibration_output(project_copy, run_kedro, demo_processed):
+def test_a_run_without_cv_writes_every_calibration_output(project_copy, run_kedro):
     """Split conformal: λ from the validation tracks, sets of both from train-only history."""
-    run_kedro(project_copy, "run", "--pipelines=demo", f"--params={demo_processed.params},{NO_CV}")
+    run_kedro(project_copy, "run", "--pipelines=demo", f"--params={SMALL_DEMO},{NO_CV}")
     data = project_copy / "data"
     report = data / "08_reporting"
     for name in CALIBRATION_REPORTS:

@@ -177,7 +177,7 @@ def test_training_curve_marks_best_epoch_and_hardening():
     assert labels == ["train", "validation", "best (epoch 4)", "masking hardened"]  # as stored
 
 
-@pytest.mark.slow
+@pytest.mark.integration
 def test_kedro_run_on_sind_logs_params_losses_model_and_curve(
     sind_processed, tmp_path, monkeypatch, run_kedro
 ):
@@ -241,6 +241,7 @@ def test_kedro_run_on_sind_logs_params_losses_model_and_curve(
     assert model_files == {"model/encoder_model.pt", "model/encoder_normalisation.json"}
 
 
+@pytest.mark.integration
 def test_default_demo_run_beats_linear_interpolation(project_copy, run_kedro):
     """The default run's encoder stages on the default demo, with every default: on the validation
     chunks' hidden values the model beats linear interpolation, which beats the chunk mean."""
