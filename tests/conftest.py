@@ -17,7 +17,8 @@ import shutil
 import subprocess
 import sys
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -66,20 +67,36 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         )
 
 
-@pytest.fixture(autouse=True)
-def _unit_tests_start_no_process(request: pytest.FixtureRequest, monkeypatch) -> None:
-    """In a test not marked integration, starting a subprocess or a Kedro session fails."""
-    if request.node.get_closest_marker(INTEGRATION) is not None:
+@contextmanager
+def _no_process_unless_integration(item: pytest.Item) -> Iterator[None]:
+    """Outside an integration test, starting a subprocess or a Kedro session fails."""
+    if item.get_closest_marker(INTEGRATION) is not None:
+        yield
         return
 
     def refuse(*args, **kwargs):
         raise AssertionError(
-            f"{request.node.nodeid} starts a subprocess or a Kedro session: mark it "
+            f"{item.nodeid} starts a subprocess or a Kedro session: mark it "
             "@pytest.mark.integration, or give it its inputs from the core (docs/testing.md)"
         )
 
-    monkeypatch.setattr(subprocess.Popen, "_execute_child", refuse)
-    monkeypatch.setattr("kedro.framework.session.KedroSession.create", refuse)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(subprocess.Popen, "_execute_child", refuse)
+        patch.setattr("kedro.framework.session.KedroSession.create", refuse)
+        yield
+
+
+# Around the setup too, so that a module or session fixture a unit test sets up is held to it.
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_setup(item: pytest.Item):
+    with _no_process_unless_integration(item):
+        return (yield)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_call(item: pytest.Item):
+    with _no_process_unless_integration(item):
+        return (yield)
 
 
 @pytest.fixture(scope="session")
