@@ -30,7 +30,8 @@ from omegaconf import OmegaConf
 os.environ["KEDRO_DISABLE_TELEMETRY"] = "1"
 os.environ["MLFLOW_DISABLE_TELEMETRY"] = "true"
 _STORE = Path(tempfile.mkdtemp(prefix="ped_pipeline_mlflow_"))
-os.environ["MLFLOW_TRACKING_URI"] = f"sqlite:///{_STORE / 'mlflow.db'}"
+TRACKING_URI = f"sqlite:///{_STORE / 'mlflow.db'}"
+os.environ["MLFLOW_TRACKING_URI"] = TRACKING_URI
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 SIND = PROJECT_ROOT / "data" / "sind" / "01_raw"
@@ -97,6 +98,17 @@ def pytest_runtest_setup(item: pytest.Item):
 def pytest_runtest_call(item: pytest.Item):
     with _no_process_unless_integration(item):
         return (yield)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _tracking_store_of_this_file() -> Iterator[None]:
+    """``mlflow.set_tracking_uri`` holds for the whole process (it also sets MLFLOW_TRACKING_URI):
+    after each module the store above applies again, in whatever order the files run (xdist)."""
+    yield
+    mlflow = sys.modules.get("mlflow")  # not imported: nothing set a tracking URI
+    if mlflow is not None:
+        mlflow.set_tracking_uri(None)
+    os.environ["MLFLOW_TRACKING_URI"] = TRACKING_URI
 
 
 @pytest.fixture(scope="session")
