@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, fields
-from typing import Any
+from typing import Annotated
 
 import numpy as np
 import pandas as pd
+from pydantic import Field, SkipValidation
 
+from ped_pipeline.parameter_model import section
 from ped_pipeline.trajectories.ingest import SettingsError, positive_integer
 
 FEATURES = ("x", "y", "vx", "vy", "ax", "ay")
@@ -35,18 +35,21 @@ CHUNK_COLUMNS = (
 )
 
 
-@dataclass(frozen=True)
+@section("chunking", error=SettingsError)
 class ChunkingSettings:
-    """The ``chunking`` parameters (docs/data.md), checked once, before any data are read.
+    """The ``chunking`` parameters (docs/data.md), checked once, before any data are read; the
+    values are checked here (not by type) so that each message names the key and what to set."""
 
-    Attributes:
-        chunk_length: d_c, rows per chunk (50 = 4.9 s).
-        min_chunk_length: a last chunk with fewer real rows is dropped (listed in the report);
-            at most ``chunk_length``, else every chunk would be dropped.
-    """
-
-    chunk_length: int = 50
-    min_chunk_length: int = 2
+    chunk_length: Annotated[
+        SkipValidation[int], Field(description="d_c, rows per chunk (50 = 4.9 s)")
+    ] = 50
+    min_chunk_length: Annotated[
+        SkipValidation[int],
+        Field(
+            description="a last chunk with fewer real rows is dropped (listed in the report); at "
+            "most chunk_length, else every chunk would be dropped"
+        ),
+    ] = 2
 
     def __post_init__(self) -> None:
         positive_integer("chunking.chunk_length", self.chunk_length)
@@ -57,19 +60,6 @@ class ChunkingSettings:
                 f"chunking.chunk_length={self.chunk_length}: every chunk would be dropped; "
                 "set min_chunk_length ≤ chunk_length"
             )
-
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any] | None) -> ChunkingSettings:
-        """From the ``chunking`` group; an unknown key is an error naming it."""
-        params = dict(params or {})
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(params) - known)
-        if unknown:
-            raise SettingsError(
-                f"unknown parameter(s) {', '.join(f'chunking.{k}' for k in unknown)}; "
-                f"known: {', '.join(f'chunking.{k}' for k in sorted(known))}"
-            )
-        return cls(**params)
 
 
 def chunk_tracks(

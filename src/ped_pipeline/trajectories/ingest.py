@@ -17,14 +17,16 @@ import io
 import logging
 import math
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field, fields
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Annotated, Any
 
 import numpy as np
 import pandas as pd
+from pydantic import Field, SkipValidation
 from scipy.signal import savgol_filter
 
 from ped_pipeline.errors import UserError
+from ped_pipeline.parameter_model import section
 
 logger = logging.getLogger(__name__)
 
@@ -97,7 +99,7 @@ def positive_integer(name: str, value: Any) -> int:
     return value
 
 
-@dataclass(frozen=True)
+@section("ingest", error=SettingsError)
 class IngestSettings:
     """How raw recordings are read and which values are physically plausible.
 
@@ -105,30 +107,50 @@ class IngestSettings:
     group of ``parameters_data_processing.yml`` (docs/data.md). Every value is checked here, once,
     before any file is read.
 
-    Attributes:
-        raw_format: ``sind`` or ``xy``.
-        frame_rate: frames per second of the files' frame numbers (xy: turns frames into time;
-            SinD: must agree with the timestamps).
-        dt: s, the sample period of the output grid (SinD's 0.1001 s).
-        strict: stop at the first bad row or file instead of quarantining it.
-        savgol_window, savgol_order: xy only, the Savitzky–Golay filter for vx, vy, ax, ay.
-        gap_factor: xy only: a frame step above ``gap_factor`` × the file's median step is a gap.
-        max_abs_position: m; a row with |x| or |y| above it is quarantined (1e7 m admits UTM).
-        max_speed: m/s; a SinD row with a faster (vx, vy), or an xy row reached and left faster
-            than this, is quarantined (no pedestrian outruns 12.4 m/s, the sprint record).
-        max_acceleration: m/s²; a SinD row with a larger (ax, ay) is quarantined.
+    The values are checked by ``__post_init__`` (not by type), so that each message names the
+    key and where to set it.
     """
 
-    raw_format: str = "sind"
-    frame_rate: float = 10.0
-    dt: float = DT
-    strict: bool = False
-    savgol_window: int = 7
-    savgol_order: int = 2
-    gap_factor: float = 1.5
-    max_abs_position: float = 1.0e7
-    max_speed: float = 12.5
-    max_acceleration: float = 10.0
+    raw_format: Annotated[SkipValidation[str], Field(description="sind or xy")] = "sind"
+    frame_rate: Annotated[
+        SkipValidation[float],
+        Field(
+            description="frames per second of the files' frame numbers (xy: turns frames into "
+            "time; SinD: must agree with the timestamps)"
+        ),
+    ] = 10.0
+    dt: Annotated[
+        SkipValidation[float], Field(description="s, the sample period of the output grid")
+    ] = DT
+    strict: Annotated[
+        SkipValidation[bool],
+        Field(description="stop at the first bad row or file instead of quarantining it"),
+    ] = False
+    savgol_window: Annotated[
+        SkipValidation[int], Field(description="xy only: Savitzky–Golay window (samples)")
+    ] = 7
+    savgol_order: Annotated[
+        SkipValidation[int], Field(description="xy only: Savitzky–Golay polynomial order")
+    ] = 2
+    gap_factor: Annotated[
+        SkipValidation[float],
+        Field(description="xy only: a frame step above gap_factor × the median step is a gap"),
+    ] = 1.5
+    max_abs_position: Annotated[
+        SkipValidation[float],
+        Field(description="m; a row with |x| or |y| above it is quarantined (1e7 admits UTM)"),
+    ] = 1.0e7
+    max_speed: Annotated[
+        SkipValidation[float],
+        Field(
+            description="m/s; a SinD row with a faster (vx, vy), or an xy row reached and left "
+            "faster than this, is quarantined (above the sprint record, 12.4 m/s)"
+        ),
+    ] = 12.5
+    max_acceleration: Annotated[
+        SkipValidation[float],
+        Field(description="m/s²; a SinD row with a larger (ax, ay) is quarantined"),
+    ] = 10.0
 
     def __post_init__(self) -> None:
         if self.raw_format not in RAW_FORMATS:
@@ -161,16 +183,8 @@ class IngestSettings:
         strict: bool,
         ingest: Mapping[str, Any] | None,
     ) -> IngestSettings:
-        """From the top-level parameters and the ``ingest`` group; an unknown key is an error."""
-        group = dict(ingest or {})
-        known = {f.name for f in fields(cls)} - {"raw_format", "frame_rate", "dt", "strict"}
-        unknown = sorted(set(group) - known)
-        if unknown:
-            raise SettingsError(
-                f"unknown parameter(s) {', '.join(f'ingest.{k}' for k in unknown)}; "
-                f"known: {', '.join(f'ingest.{k}' for k in sorted(known))}"
-            )
-        return cls(raw_format=raw_format, frame_rate=frame_rate, dt=dt, strict=strict, **group)
+        """From the top-level parameters and the ``ingest`` group."""
+        return cls(raw_format=raw_format, frame_rate=frame_rate, dt=dt, strict=strict, **ingest or {})
 
 
 @dataclass
