@@ -21,6 +21,7 @@ from typing import Annotated, Any, TypeVar, Union, get_args, get_origin
 
 from pydantic import BaseModel, ConfigDict, TypeAdapter, ValidationError
 from pydantic.dataclasses import dataclass as pydantic_dataclass
+from pydantic_core import ArgsKwargs
 
 T = TypeVar("T")
 SECTION_CONFIG = ConfigDict(extra="forbid", arbitrary_types_allowed=True)
@@ -73,6 +74,19 @@ def from_params(cls: type[T], params: Mapping[str, Any] | None) -> T:
         return TypeAdapter(cls).validate_python(dict(params or {}))
     except ValidationError as error:
         raise one_line(error, cls) from None
+
+
+def keyword_inputs(data: Any, change: Callable[[dict[str, Any]], dict[str, Any]]) -> Any:
+    """A ``model_validator(mode="before")`` input with ``change`` applied to its keywords (built
+    directly: pydantic's ``ArgsKwargs``; from parameters: the mapping)."""
+    if isinstance(data, ArgsKwargs):
+        return ArgsKwargs(data.args, change(dict(data.kwargs or {})))
+    return change(dict(data)) if isinstance(data, Mapping) else data
+
+
+def without_nulls(data: Any) -> Any:
+    """``key: null`` read as "the default" (the sections where the YAML may say so)."""
+    return keyword_inputs(data, lambda kw: {k: v for k, v in kw.items() if v is not None})
 
 
 def one_line(error: ValidationError, cls: type) -> Exception:

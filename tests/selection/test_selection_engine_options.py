@@ -133,7 +133,7 @@ def test_the_options_are_read_from_the_parameters_and_checked():
         ({"input_anchor": "chunk"}, "input_anchor must be one of"),
         ({"v0": "smoothed"}, "v0 must be one of"),
         ({"physics": {"frame": "road"}}, "physics.frame must be one of"),
-        ({"physics": {"frames": "axis"}}, r"unknown reachability.physics parameters: \['frames'\]"),
+        ({"physics": {"frames": "axis"}}, "unknown parameter reachability.physics.frames"),
         ({"v0": "causal", "physics": {"a_max": "auto"}}, "a_max: auto calibrates with"),
     ):
         with pytest.raises(ValueError, match=match):

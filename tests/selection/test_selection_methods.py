@@ -97,5 +97,5 @@ def test_reachability_parameters_reject_unknown_keys_by_name():
         ({"options": {"dtt": 0.1}}, "dtt"),
         ({"regions": {"sidewalk": 3.0}}, "sidewalk"),
     ):
-        with pytest.raises(ValueError, match=rf"unknown reachability.*\['{key}'\]"):
+        with pytest.raises(ValueError, match=rf"unknown parameter reachability\S*{key}"):
             ReachabilityConfig.from_params(params)

@@ -1,11 +1,14 @@
-"""The settings of the selection engine (the ``reachability:`` parameters beside the options)."""
+"""The ``reachability:`` parameters: the selection engine's settings, the core's options and the
+region settings, one section class (docs/selection.md). Every key's type, default and meaning is
+stated here; an unknown key or a bad value is a one-line error naming it."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, fields
-from typing import Any
+from typing import Annotated, Any
 
+from pydantic import Field, model_validator
+
+from ped_pipeline.parameter_model import keyword_inputs, section, without_nulls
 from ped_pipeline.reachability import ReachabilityOptions
 
 from .oracle import HEADING_TOLERANCE, LABELING_ZONE
@@ -39,73 +42,160 @@ def method_label(method: str) -> str:
     return METHOD_LABELS.get(method, method)
 
 
-@dataclass(frozen=True)
-class SelectionSettings:
-    """The ``reachability:`` parameters that are not ReachabilityOptions (see the docs)."""
+Matrix = tuple[tuple[float, ...], ...]
 
-    methods: tuple[str, ...] = ("baseline", "labeling", PHYSICS)
-    history: str = "continuation"
-    steps: int = 48
-    baseline_zone: tuple | None = None  # None: the options' X₀ generators
-    labeling_zone: tuple = LABELING_ZONE
-    heading_tolerance: float = HEADING_TOLERANCE
-    a_max: float | str = 0.5
-    a_max_target: float = 0.95
-    physics_frame: str = "axis"
-    input_anchor: str = "history"
-    v0: str = "measured"
-    v0_rows: int = CAUSAL_ROWS
-    cv_folds: int | None = None
-    cv_by: str = "track"
-    intersections: tuple[str, ...] | None = None
-    n_jobs: int = 1
-    backend: str = "process"
-    seed: int = 42
-    progress: bool = True
 
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any]) -> SelectionSettings:
-        """Build from the ``reachability`` parameters dict (unknown keys are errors)."""
-        p = dict(params)
-        p.pop("options", None)
-        p.pop("regions", None)
-        baseline = p.pop("baseline", {}) or {}
-        labeling = p.pop("labeling", {}) or {}
-        physics = p.pop("physics", {}) or {}
-        known = {f for f in cls.__dataclass_fields__} - {
-            "baseline_zone",
-            "labeling_zone",
-            "heading_tolerance",
-            "a_max",
-            "a_max_target",
-            "physics_frame",
-        }
-        unknown = set(p) - known
-        if unknown:
-            raise ValueError(f"unknown reachability parameters: {sorted(unknown)}")
-        kwargs: dict[str, Any] = {k: v for k, v in p.items()}
-        if "methods" in kwargs:
-            kwargs["methods"] = tuple(kwargs["methods"])
-        if kwargs.get("intersections") is not None:
-            kwargs["intersections"] = tuple(kwargs["intersections"])
-        if baseline.get("zone_generators") is not None:
-            kwargs["baseline_zone"] = tuple(map(tuple, baseline["zone_generators"]))
-        if labeling.get("zone_generators") is not None:
-            kwargs["labeling_zone"] = tuple(map(tuple, labeling["zone_generators"]))
-        if labeling.get("heading_tolerance") is not None:
-            kwargs["heading_tolerance"] = float(labeling["heading_tolerance"])
-        if physics.get("a_max") is not None:
-            kwargs["a_max"] = physics["a_max"]
-        if physics.get("target") is not None:
-            kwargs["a_max_target"] = float(physics["target"])
-        if physics.get("frame") is not None:
-            kwargs["physics_frame"] = str(physics["frame"])
-        unknown = sorted(set(physics) - {"a_max", "target", "frame"})
-        if unknown:
-            raise ValueError(f"unknown reachability.physics parameters: {unknown}")
-        settings = cls(**kwargs)
-        settings.validate()
-        return settings
+@section("reachability.baseline")
+class BaselineSettings:
+    """``reachability.baseline``: the baseline's location filter."""
+
+    zone_generators: Annotated[
+        Matrix | None,
+        Field(description="the polyline must pass through <p0, G>; null: options.x0_generators"),
+    ] = None
+
+
+@section("reachability.labeling")
+class LabelingSettings:
+    """``reachability.labeling``: the labeling oracle's location and heading filters (paper)."""
+
+    zone_generators: Annotated[Matrix, Field(description="location filter <p0, G>")] = (
+        LABELING_ZONE
+    )
+    heading_tolerance: Annotated[
+        float, Field(description="rad, a chunk's heading within this of the pedestrian's")
+    ] = HEADING_TOLERANCE
+
+    _nulls_are_defaults = model_validator(mode="before")(classmethod(lambda cls, d: without_nulls(d)))
+
+
+@section("reachability.physics")
+class PhysicsSettings:
+    """``reachability.physics``: the physics bound."""
+
+    a_max: Annotated[
+        float | str,
+        Field(
+            description="m/s² per axis, or auto: the smallest a_max reaching target at 4.8 s"
+        ),
+    ] = 0.5
+    target: Annotated[
+        float, Field(description="coverage a_max: auto reaches on the validation tracks")
+    ] = 0.95
+    frame: Annotated[
+        str,
+        Field(description=f"{PHYSICS_FRAMES}: the acceleration box on the world axes or turned"),
+    ] = "axis"
+
+    _nulls_are_defaults = model_validator(mode="before")(classmethod(lambda cls, d: without_nulls(d)))
+
+    def __post_init__(self) -> None:
+        if not (self.a_max == "auto" or (isinstance(self.a_max, int | float) and self.a_max >= 0)):
+            raise ValueError(f"physics.a_max must be a number ≥ 0 or 'auto', got {self.a_max!r}")
+        if self.frame not in PHYSICS_FRAMES:
+            raise ValueError(
+                f"reachability.physics.frame must be one of {PHYSICS_FRAMES}, got {self.frame!r}"
+            )
+
+
+@section("reachability.regions")
+class RegionSettings:
+    """``reachability.regions``: how regions are derived from lanelet2 maps (m)."""
+
+    sidewalk_width: Annotated[
+        float, Field(description="m, band around the carriageway (reference code)")
+    ] = SIDEWALK_WIDTH
+    crosswalk_margin: Annotated[
+        float, Field(description="m, map crosswalks widened into the road")
+    ] = CROSSWALK_MARGIN
+
+
+# The engine's former flat names of nested keys (``SelectionSettings(a_max=...)``).
+FLAT_NAMES = {
+    "baseline_zone": ("baseline", "zone_generators"),
+    "labeling_zone": ("labeling", "zone_generators"),
+    "heading_tolerance": ("labeling", "heading_tolerance"),
+    "a_max": ("physics", "a_max"),
+    "a_max_target": ("physics", "target"),
+    "physics_frame": ("physics", "frame"),
+}
+
+
+def _nest_flat_names(kwargs: dict[str, Any]) -> dict[str, Any]:
+    for flat, (group, key) in FLAT_NAMES.items():
+        if flat in kwargs:
+            nested = kwargs.get(group)
+            nested = {} if nested is None else dict(vars(nested)) if not isinstance(nested, dict) else dict(nested)
+            kwargs[group] = {**nested, key: kwargs.pop(flat)}
+    return kwargs
+
+
+@section("reachability")
+class ReachabilitySettings:
+    """The whole ``reachability:`` section: the engine's settings (``methods`` … ``physics``),
+    the core's ``options`` (:class:`~ped_pipeline.reachability.ReachabilityOptions`) and the
+    ``regions``. Parsed once per run (the ``method_resources`` node) and passed on."""
+
+    methods: Annotated[
+        tuple[str, ...],
+        Field(description="names of the method table (+ all_history) and physics"),
+    ] = ("baseline", "labeling", PHYSICS)
+    history: Annotated[
+        str,
+        Field(
+            description="continuation: the rows after the matched chunk's end; matched: the paper"
+        ),
+    ] = "continuation"
+    steps: Annotated[int, Field(ge=1, description="R_1..R_steps ahead of p0")] = 48
+    intersections: Annotated[
+        tuple[str, ...] | None,
+        Field(description="evaluate only these intersections' tracks (null: all)"),
+    ] = None
+    cv_folds: Annotated[
+        int | None, Field(description="null: test split only; F: F-fold cross-validation")
+    ] = None
+    cv_by: Annotated[
+        str,
+        Field(description=f"{CV_BY}: what a cross-validation fold leaves out (with cv_folds)"),
+    ] = "track"
+    n_jobs: Annotated[
+        int, Field(description="process pool size (-1: all cores, 1: no pool); local Ray's cores")
+    ] = 1
+    backend: Annotated[
+        str, Field(description=f"{BACKENDS}: a local process pool or Ray tasks (docs/scale.md)")
+    ] = "process"
+    seed: Annotated[int, Field(description="fold assignment")] = 42
+    progress: Annotated[
+        bool, Field(description="a tqdm bar on a terminal, else a log line every 30 s")
+    ] = True
+    input_anchor: Annotated[
+        str,
+        Field(
+            description="history: chunks as recorded; pedestrian: inputs u_i[k] - u_i[0] + v0"
+        ),
+    ] = "history"
+    v0: Annotated[
+        str,
+        Field(description="v0 of the physics bound and the anchor: measured | causal"),
+    ] = "measured"
+    v0_rows: Annotated[
+        int, Field(description="causal v0: backward difference over this many observed rows")
+    ] = CAUSAL_ROWS
+    baseline: BaselineSettings = Field(default_factory=BaselineSettings)
+    labeling: LabelingSettings = Field(default_factory=LabelingSettings)
+    physics: PhysicsSettings = Field(default_factory=PhysicsSettings)
+    regions: RegionSettings = Field(default_factory=RegionSettings)
+    options: Annotated[
+        ReachabilityOptions,
+        Field(description="ped_pipeline.reachability.ReachabilityOptions (docs/method.md §4)"),
+    ] = Field(default_factory=ReachabilityOptions)
+
+    _flat_names = model_validator(mode="before")(
+        classmethod(lambda cls, data: keyword_inputs(data, _nest_flat_names))
+    )
+
+    def __post_init__(self) -> None:
+        self.validate()
 
     def validate(self) -> None:
         if self.history not in ("matched", "continuation"):
@@ -115,10 +205,7 @@ class SelectionSettings:
             raise ValueError(
                 f"unknown methods {unknown}; known: {sorted(METHOD_NAMES)} and {PHYSICS!r}"
             )
-        if not (self.a_max == "auto" or (isinstance(self.a_max, int | float) and self.a_max >= 0)):
-            raise ValueError(f"physics.a_max must be a number ≥ 0 or 'auto', got {self.a_max!r}")
         for key, value, allowed in (
-            ("physics.frame", self.physics_frame, PHYSICS_FRAMES),
             ("input_anchor", self.input_anchor, INPUT_ANCHORS),
             ("v0", self.v0, V0_ESTIMATORS),
         ):
@@ -144,41 +231,41 @@ class SelectionSettings:
             )
 
     @property
+    def selection(self) -> ReachabilitySettings:
+        """The engine's settings: this section (the name of the former part)."""
+        return self
+
+    @property
     def selectors(self) -> tuple[str, ...]:
         """The methods that select history (every method but the physics bound)."""
         return tuple(m for m in self.methods if m != PHYSICS)
 
+    # The engine's flat names of the nested keys (FLAT_NAMES).
+    @property
+    def baseline_zone(self) -> Matrix | None:
+        return self.baseline.zone_generators
 
-@dataclass(frozen=True)
-class RegionSettings:
-    """``reachability.regions``: how regions are derived from lanelet2 maps (m)."""
+    @property
+    def labeling_zone(self) -> Matrix:
+        return self.labeling.zone_generators
 
-    sidewalk_width: float = SIDEWALK_WIDTH
-    crosswalk_margin: float = CROSSWALK_MARGIN
+    @property
+    def heading_tolerance(self) -> float:
+        return self.labeling.heading_tolerance
+
+    @property
+    def a_max(self) -> float | str:
+        return self.physics.a_max
+
+    @property
+    def a_max_target(self) -> float:
+        return self.physics.target
+
+    @property
+    def physics_frame(self) -> str:
+        return self.physics.frame
 
 
-@dataclass(frozen=True)
-class ReachabilityConfig:
-    """The whole ``reachability:`` parameters: the engine's settings, the core's options and the
-    region settings. Every default lives in these classes; an unknown key is an error naming it."""
-
-    selection: SelectionSettings
-    options: ReachabilityOptions
-    regions: RegionSettings
-
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any]) -> ReachabilityConfig:
-        params = dict(params)
-        options = dict(params.get("options") or {})
-        unknown = sorted(set(options) - {f.name for f in fields(ReachabilityOptions)})
-        if unknown:
-            raise ValueError(f"unknown reachability.options parameters {unknown}")
-        regions = dict(params.get("regions") or {})
-        unknown = sorted(set(regions) - {f.name for f in fields(RegionSettings)})
-        if unknown:
-            raise ValueError(f"unknown reachability.regions parameters {unknown}")
-        return cls(
-            SelectionSettings.from_params(params),
-            ReachabilityOptions(**options),
-            RegionSettings(**{k: float(v) for k, v in regions.items()}),
-        )
+# Former names of the one section class (documented Python names).
+SelectionSettings = ReachabilitySettings
+ReachabilityConfig = ReachabilitySettings
