@@ -168,6 +168,12 @@ reachability_instances:
       layer: model_output
       preview: false  # array columns (per-step lists): kedro-viz cannot serialise them
 
+# What the methods need, assembled once per run (the method_resources node): the settings, the
+# history bank and the cluster products. Memory only, passed as it is: Annoy indexes cannot be copied.
+method_resources:
+  type: kedro.io.MemoryDataset
+  copy_mode: assign
+
 reachable_sets:
   type: ped_pipeline.datasets.atomic.ParquetDataset
   filepath: ${globals:data_root}/07_model_output/reachable_sets.parquet

@@ -57,8 +57,8 @@ def section(
         def __init__(self, *args: Any, **kwargs: Any) -> None:
             try:
                 validated_init(self, *args, **kwargs)
-            except ValidationError as error:
-                raise one_line(error, model) from None
+            except ValidationError as problem:
+                raise one_line(problem, model) from None
 
         model.__init__ = __init__
         if "from_params" not in cls.__dict__:
@@ -68,8 +68,11 @@ def section(
     return declare
 
 
-def from_params(cls: type[T], params: Mapping[str, Any] | None) -> T:
-    """``cls`` from its section's parameters (``None``: the defaults); errors as :func:`section`."""
+def from_params(cls: type[T], params: Mapping[str, Any] | T | None) -> T:
+    """``cls`` from its section's parameters (``None``: the defaults; settings already built are
+    returned as they are); errors as :func:`section`."""
+    if isinstance(params, cls):
+        return params
     try:
         return TypeAdapter(cls).validate_python(dict(params or {}))
     except ValidationError as error:
@@ -136,9 +139,7 @@ def key_tree(annotation: Any) -> dict[str, Any] | None:
     value is ``None``."""
     annotation = _unwrap(annotation)
     if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return {
-            name: key_tree(field.annotation) for name, field in annotation.model_fields.items()
-        }
+        return {name: key_tree(field.annotation) for name, field in annotation.model_fields.items()}
     if hasattr(annotation, "__pydantic_fields__"):
         return {
             name: key_tree(field.annotation)

@@ -22,6 +22,7 @@ from ped_pipeline.pipelines import (
     demo_scoring,
     embed,
     evaluation,
+    method_resources,
     predictor,
     reachability,
     tianjin_scenarios,
@@ -56,8 +57,16 @@ ON_REQUEST: dict[str, Callable[..., Pipeline]] = {
 }
 
 
+# Pipelines whose nodes read ``method_resources``: each gets its node, so each still runs alone
+# (the one node, equal in every copy, appears once in a sum of them).
+READ_METHOD_RESOURCES = ("reachability", "evaluation", "predictor", "tianjin_scenarios")
+
+
 def _namespaced(pipeline: Pipeline, name: str) -> Pipeline:
-    return Pipeline(pipeline, namespace=name, prefix_datasets_with_namespace=False)
+    namespaced = Pipeline(pipeline, namespace=name, prefix_datasets_with_namespace=False)
+    if name in READ_METHOD_RESOURCES:
+        namespaced += _namespaced(method_resources.create_pipeline(), "method_resources")
+    return namespaced
 
 
 def register_pipelines() -> dict[str, Pipeline]:

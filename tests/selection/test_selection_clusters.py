@@ -38,7 +38,7 @@ def test_settings_validate_and_overrides_apply():
         ({"raw_space": "metres"}, "raw_space"),
         ({"location_filter": [[1, 0]]}, "location_filter"),
         ({"heading_tolerance": -1}, "heading_tolerance"),
-        ({"k": 3}, "unknown cluster method settings"),
+        ({"k": 3}, "unknown parameter evaluation.cluster_methods.k"),
         ({"overrides": {"baseline": {}}}, "unknown methods"),
     ):
         with pytest.raises(ValueError, match=match):

@@ -32,8 +32,8 @@ from ped_pipeline.clustering.report import (
     purity,
     silhouette_non_noise,
 )
+from ped_pipeline.clustering.settings import ClusterSettings
 from ped_pipeline.clustering.space import (
-    DEFAULT_CLUSTER_PARAMS,
     ClusterSpace,
     fit_cluster_space,
     fit_raw_space,
@@ -42,7 +42,7 @@ from ped_pipeline.clustering.space import (
 from ped_pipeline.trajectories import Standardiser
 
 __all__ = [
-    "DEFAULT_CLUSTER_PARAMS",
+    "ClusterSettings",
     "ClusterSpace",
     "fit_cluster_space",
     "fit_raw_space",

@@ -19,21 +19,7 @@ from ped_pipeline.trajectories import FEATURES, Standardiser, chunk_tensor
 from .features import raw_vectors, space_vectors
 from .fit import NOISE, fit_hdbscan
 from .index import ClusterIndex, build_index, leave_one_out_distances, threshold_from_rule
-
-# The paper's cluster settings (conf/base/parameters_cluster.yml), used where none are given.
-DEFAULT_CLUSTER_PARAMS: dict[str, Any] = {
-    "seed": 42,
-    "hdbscan": {
-        "min_cluster_size": 5,
-        "min_samples": 30,
-        "metric": "euclidean",
-        "cluster_selection_method": "eom",
-        "copy": True,
-    },
-    "annoy": {"n_trees": 10, "search_k": 1000, "metric": "euclidean", "n_jobs": 1},
-    "k_nearest": 1,
-    "threshold": {"rule": "loo_percentile", "percentile": 99.0, "fixed_value": 3.0},
-}
+from .settings import ClusterSettings
 
 
 @dataclass
@@ -52,43 +38,38 @@ class ClusterSpace:
 def fit_cluster_space(
     chunk_ids: np.ndarray,
     vectors: np.ndarray,
-    params: Mapping[str, Any],
+    params: ClusterSettings | Mapping[str, Any],
     *,
     standardise: Sequence[str] | None = None,
 ) -> ClusterSpace:
     """Fit a space on the history ``vectors`` (N, d) of ``chunk_ids`` with the ``cluster``
-    parameters (hdbscan, annoy, threshold, k_nearest, seed; missing keys: the paper's).
+    settings or parameters (:class:`ClusterSettings`: hdbscan, annoy, threshold, k_nearest, seed).
 
     ``standardise``: column names to fit a :class:`Standardiser` on the vectors first (the raw
     space); None: the vectors are the space (embeddings, or raw units). Raises ``ValueError``
     when HDBSCAN cannot run (too few chunks for ``min_samples``).
     """
-    params = {**DEFAULT_CLUSTER_PARAMS, **dict(params)}
-    annoy, threshold = dict(params["annoy"]), dict(params["threshold"])
+    settings = ClusterSettings.from_params(params)
+    annoy, threshold = settings.annoy, settings.threshold
     vectors = np.asarray(vectors, dtype=np.float64)
     standardiser = None if standardise is None else Standardiser.fit(vectors, standardise)
     if standardiser is not None:
         vectors = standardiser.transform(vectors)
-    labels = fit_hdbscan(vectors, params["hdbscan"])
+    labels = fit_hdbscan(vectors, settings.hdbscan)
     index = build_index(
         chunk_ids,
         vectors,
         labels,
-        n_trees=int(annoy["n_trees"]),
-        search_k=int(annoy["search_k"]),
-        metric=annoy.get("metric", "euclidean"),
-        seed=int(params.get("seed", 42)),
-        n_jobs=int(annoy.get("n_jobs", 1)),
-        k_nearest=int(params.get("k_nearest", 1)),
+        n_trees=annoy.n_trees,
+        search_k=annoy.search_k,
+        metric=annoy.metric,
+        seed=settings.seed,
+        n_jobs=annoy.n_jobs,
+        k_nearest=settings.k_nearest,
     )
-    loo = leave_one_out_distances(
-        vectors, labels != NOISE, index.metric, int(annoy.get("block_elements", 1 << 22))
-    )
+    loo = leave_one_out_distances(vectors, labels != NOISE, index.metric, annoy.block_elements)
     index.threshold, index.threshold_info = threshold_from_rule(
-        threshold["rule"],
-        loo,
-        float(threshold.get("percentile", 99.0)),
-        float(threshold.get("fixed_value", 3.0)),
+        threshold.rule, loo, threshold.percentile, threshold.fixed_value
     )
     return ClusterSpace(np.asarray(chunk_ids), standardiser, labels, index, vectors)
 

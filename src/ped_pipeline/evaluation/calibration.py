@@ -22,17 +22,17 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import Any
+from typing import Annotated
 
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from pydantic import Field
 
+from ped_pipeline.parameter_model import section
 from ped_pipeline.trajectories import base_track_ids
 
 from .figures import color, name
-from .settings import from_mapping
 
 ALL_FOLDS = "all"
 SPLIT_FOLD = "validation"  # the fold label of split conformal λ: from the validation tracks' gauges
@@ -63,37 +63,29 @@ _RANK_SLACK = 1e-9  # ⌈(n+1)q⌉ of a product that should be an integer, despi
 
 
 # ---------------------------------------------------------------------------------- settings
-@dataclass(frozen=True)
+@section("calibration")
 class CalibrationSettings:
-    """The ``calibration:`` parameters (conf/base/parameters_calibration.yml).
+    """The ``calibration:`` parameters (conf/base/parameters_calibration.yml)."""
 
-    Attributes:
-        levels: the coverage levels q calibrated to.
-        table_level: the level of the equal-coverage Table I.
-        resamples: bootstrap resamples of tracks for the intervals.
-        interval: the intervals' nominal coverage.
-        seed: the resampling seed.
-    """
-
-    levels: tuple[float, ...] = (0.90, 0.95, 0.99)
-    table_level: float = 0.95
-    resamples: int = 1000
-    interval: float = 0.90
-    seed: int = 42
+    levels: Annotated[
+        tuple[float, ...],
+        Field(description="coverage levels q: λ_k = the ⌈(n+1)q⌉-th smallest gauge per step"),
+    ] = (0.90, 0.95, 0.99)
+    table_level: Annotated[float, Field(description="the level of the equal-coverage Table I")] = (
+        0.95
+    )
+    resamples: Annotated[
+        int, Field(description="bootstrap resamples of tracks for the intervals")
+    ] = 1000
+    interval: Annotated[float, Field(description="nominal coverage of those intervals")] = 0.90
+    seed: Annotated[int, Field(description="resampling seed")] = 42
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "levels", tuple(float(q) for q in self.levels))
-        object.__setattr__(self, "table_level", float(self.table_level))
         for q in (*self.levels, self.table_level, self.interval):
             if not 0.0 < q < 1.0:
                 raise ValueError(f"calibration levels must lie in (0, 1), got {q}")
         if int(self.resamples) < 1:
             raise ValueError(f"calibration.resamples must be ≥ 1, got {self.resamples}")
-
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any] | None) -> CalibrationSettings:
-        """From the ``calibration:`` mapping; an unknown key is an error naming it."""
-        return from_mapping(cls, params, "calibration")
 
 
 # ---------------------------------------------------------------------------------- tables

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import pandas as pd
@@ -16,7 +16,12 @@ from ped_pipeline.selection.clusters import cluster_resources
 from ped_pipeline.selection.context import Method
 from ped_pipeline.selection.engine import plan_folds
 from ped_pipeline.selection.methods import methods
-from ped_pipeline.selection.settings import RAW, TRANSFORMER, SelectionSettings
+from ped_pipeline.selection.settings import (
+    RAW,
+    TRANSFORMER,
+    ReachabilitySettings,
+    SelectionSettings,
+)
 
 from .fold_encoder import EncoderTraining, FoldEncoder
 from .settings import EvaluationSettings
@@ -72,3 +77,36 @@ def method_table(
     )
     logger.info("cluster methods: encoder %s", resources.encoder_mode)
     return methods(resources)
+
+
+@dataclass(frozen=True)
+class MethodResources:
+    """Everything the methods of a run need, assembled once (the ``method_resources`` node) and
+    passed as one input: the parsed ``reachability`` and ``evaluation`` settings, the history bank
+    (``chunks``, ``track_split``, the oracle's ``chunk_labels``, the ``instances``) and the
+    cluster products. Held in memory only (its Annoy indexes cannot be copied)."""
+
+    settings: ReachabilitySettings
+    evaluation: EvaluationSettings
+    instances: pd.DataFrame
+    chunks: pd.DataFrame
+    track_split: pd.DataFrame
+    chunk_labels: pd.DataFrame
+    products: ClusterProducts
+
+    def method_table(
+        self, settings: SelectionSettings | None = None, *, stage_indexes: bool = True
+    ) -> dict[str, Method]:
+        """:func:`method_table` for ``settings`` (default: the run's); ``stage_indexes=False``
+        leaves the cluster stage's indexes out, so the spaces are fitted on each fold's history."""
+        products = self.products
+        if not stage_indexes:
+            products = replace(
+                products,
+                raw_feature_standardiser=None,
+                raw_cluster_index=None,
+                transformer_cluster_index=None,
+            )
+        return method_table(
+            settings or self.settings, self.instances, self.chunks, self.track_split, products
+        )

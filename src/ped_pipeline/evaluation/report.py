@@ -7,6 +7,7 @@ import json
 import logging
 import math
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import asdict
 from typing import Any
 
 import numpy as np
@@ -91,7 +92,7 @@ def evaluation_summary(
         "cv_folds": selection.cv_folds,
         "history": selection.history,
         "options": {k: getattr(options, k) for k in REPORTED_OPTIONS},
-        "cluster_methods": evaluation.cluster_methods,
+        "cluster_methods": asdict(evaluation.cluster_methods),
         "encoder": _encoder_report(evaluated, track_split, selection, evaluation),
         "methods": per_method,
         "paper": {"inclusion_4.8s": PAPER_INCLUSION, "table_i": PAPER_TABLE_I},

@@ -29,22 +29,25 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+from dataclasses import field as dataclass_field
 from functools import partial
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 import pandas as pd
+from pydantic import Field
 
 from ped_pipeline.clustering import (
-    DEFAULT_CLUSTER_PARAMS,
     ClusterIndex,
+    ClusterSettings,
     Standardiser,
     exact_neighbours,
     fit_cluster_space,
     raw_vectors,
     space_vectors,
 )
+from ped_pipeline.parameter_model import section
 from ped_pipeline.reachability import Zonotope
 from ped_pipeline.trajectories import FEATURES, track_of
 
@@ -70,33 +73,48 @@ NO_DATA = "no_data"  # the chosen clusters hold no full history chunk
 
 
 # ---------------------------------------------------------------------------------- settings
-@dataclass(frozen=True)
+@section("evaluation.cluster_methods")
 class ClusterMethodSettings:
-    """Options of one cluster selector (``evaluation.cluster_methods``; docs/evaluation.md).
+    """Options of one cluster selector (``evaluation.cluster_methods``; docs/evaluation.md)."""
 
-    Attributes:
-        n_clusters: the k nearest clusters whose chunks are merged (the paper: 1). A cluster
-            counts only if its nearest member is within the space's distance threshold.
-        rotation: ``none`` (paper) or ``heading``: each chunk rotated about its row 0 by the
-            pedestrian's heading minus the chunk's reference heading (needs ``frame: relative``).
-        location_filter: None, or generators G (2, q): keep only chunks of the pedestrian's
-            intersection whose polyline passes through ⟨p₀, G⟩ (absolute coordinates).
-        heading_tolerance: None, or rad: keep only chunks whose reference heading is within it of
-            the pedestrian's heading (wrapped at ±π; an undefined heading passes).
-        raw_space: ``standardised`` (cluster stage) or ``raw_units`` (the paper: metres, m/s,
-            m/s²); used wherever the raw space is fitted here (cross-validation).
-    """
-
-    n_clusters: int = 1
-    rotation: str = "none"
-    location_filter: tuple[tuple[float, ...], ...] | None = None
-    heading_tolerance: float | None = None
-    raw_space: str = "standardised"
+    n_clusters: Annotated[
+        int,
+        Field(
+            description="the k nearest clusters whose chunks are merged (the paper: 1); a cluster "
+            "counts only if its nearest member is within the space's distance threshold"
+        ),
+    ] = 1
+    rotation: Annotated[
+        str,
+        Field(
+            description=f"{ROTATIONS}: none (paper), or each chunk rotated about its row 0 by the "
+            "pedestrian's heading minus the chunk's reference heading (needs frame: relative)"
+        ),
+    ] = "none"
+    location_filter: Annotated[
+        tuple[tuple[float, ...], ...] | None,
+        Field(
+            description="null, or generators G (2, q): keep only chunks of the pedestrian's "
+            "intersection whose polyline passes through <p0, G> (absolute coordinates)"
+        ),
+    ] = None
+    heading_tolerance: Annotated[
+        float | None,
+        Field(
+            description="null, or rad: keep only chunks whose reference heading is within it of "
+            "the pedestrian's heading (wrapped at ±π; an undefined heading passes)"
+        ),
+    ] = None
+    raw_space: Annotated[
+        str,
+        Field(
+            description=f"{RAW_SPACES}: the cluster stage's space, or the paper's metres, m/s, "
+            "m/s²; used wherever the raw space is fitted here (cross-validation)"
+        ),
+    ] = "standardised"
 
     def __post_init__(self) -> None:
-        if isinstance(self.n_clusters, bool) or int(self.n_clusters) != self.n_clusters:
-            raise ValueError(f"n_clusters must be an integer ≥ 1, got {self.n_clusters!r}")
-        if self.n_clusters < 1:
+        if isinstance(self.n_clusters, bool) or self.n_clusters < 1:
             raise ValueError(f"n_clusters must be an integer ≥ 1, got {self.n_clusters!r}")
         if self.rotation not in ROTATIONS:
             raise ValueError(f"rotation must be one of {ROTATIONS}, got {self.rotation!r}")
@@ -108,32 +126,43 @@ class ClusterMethodSettings:
                 raise ValueError(
                     f"location_filter must be a (2, q) generator matrix, got {g.shape}"
                 )
-            object.__setattr__(self, "location_filter", tuple(map(tuple, g.tolist())))
         if self.heading_tolerance is not None and not self.heading_tolerance > 0:
             raise ValueError(f"heading_tolerance must be > 0 rad, got {self.heading_tolerance!r}")
 
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any] | None) -> ClusterMethodSettings:
-        """From a parameters dict; unknown keys are errors naming them."""
-        params = dict(params or {})
-        unknown = set(params) - set(cls.__dataclass_fields__)
+
+@section("evaluation.cluster_methods")
+class ClusterMethodsSettings(ClusterMethodSettings):
+    """The ``evaluation.cluster_methods`` section: the options both cluster selectors share, and
+    per method the ones it overrides."""
+
+    overrides: Annotated[
+        dict[str, dict[str, Any]],
+        Field(description="per method, e.g. {transformer_clusters: {n_clusters: 2}}"),
+    ] = dataclass_field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        unknown = set(self.overrides) - set(SPACE_OF)
         if unknown:
-            raise ValueError(f"unknown cluster method settings: {sorted(unknown)}")
-        return cls(**params)
+            raise ValueError(f"cluster_methods.overrides: unknown methods {sorted(unknown)}")
+        self.per_method()  # each method's options are checked too
+
+    def per_method(self) -> dict[str, ClusterMethodSettings]:
+        """Settings per method: the shared keys, then the method's own overrides."""
+        shared = {f.name: getattr(self, f.name) for f in fields(ClusterMethodSettings)}
+        return {
+            m: ClusterMethodSettings.from_params({**shared, **(self.overrides.get(m) or {})})
+            for m in SPACE_OF
+        }
 
 
-def method_settings(parameters: Mapping[str, Any] | None) -> dict[str, ClusterMethodSettings]:
-    """``evaluation.cluster_methods`` → settings per method: the shared keys, then the method's
-    own overrides (``cluster_methods.overrides.<method>``)."""
-    params = dict(parameters or {})
-    overrides = params.pop("overrides", None) or {}
-    unknown = set(overrides) - set(SPACE_OF)
-    if unknown:
-        raise ValueError(f"cluster_methods.overrides: unknown methods {sorted(unknown)}")
-    return {
-        m: ClusterMethodSettings.from_params({**params, **(overrides.get(m) or {})})
-        for m in SPACE_OF
-    }
+def method_settings(
+    parameters: ClusterMethodsSettings | Mapping[str, Any] | None,
+) -> dict[str, ClusterMethodSettings]:
+    """``evaluation.cluster_methods`` (settings or their parameters) → settings per method."""
+    if not isinstance(parameters, ClusterMethodsSettings):
+        parameters = ClusterMethodsSettings.from_params(parameters)
+    return parameters.per_method()
 
 
 # ---------------------------------------------------------------------------------- resources
@@ -190,7 +219,7 @@ class ClusterResources:
     settings: dict[str, ClusterMethodSettings] = field(
         default_factory=lambda: method_settings(None)
     )
-    cluster_params: Mapping[str, Any] = field(default_factory=lambda: DEFAULT_CLUSTER_PARAMS)
+    cluster_params: ClusterSettings = field(default_factory=ClusterSettings)
     embeddings: VectorTable | None = None
     stage_indexes: dict[str, ClusterIndex] = field(default_factory=dict)
     raw_standardiser: Standardiser | None = None
@@ -212,8 +241,8 @@ class ClusterResources:
 
 def cluster_resources(
     *,
-    method_params: Mapping[str, Any] | None,
-    cluster_params: Mapping[str, Any] | None,
+    method_params: ClusterMethodsSettings | Mapping[str, Any] | None,
+    cluster_params: ClusterSettings | Mapping[str, Any] | None,
     embeddings: pd.DataFrame | None = None,
     raw_standardiser: Mapping[str, Any] | None = None,
     raw_index: ClusterIndex | None = None,
@@ -229,9 +258,9 @@ def cluster_resources(
     the single fold: no cross-validation and ``cluster.history_splits`` = train + validation (and,
     for the raw space, ``raw_space: standardised``); otherwise the space is fitted per fold.
     """
-    cluster = {**DEFAULT_CLUSTER_PARAMS, **dict(cluster_params or {})}
+    cluster = ClusterSettings.from_params(cluster_params)
     settings = method_settings(method_params)
-    history_splits = set(cluster.get("history_splits") or ("train", "validation"))
+    history_splits = set(cluster.history_splits)
     stage = {
         name: index
         for name, index in (("raw", raw_index), ("transformer", transformer_index))

@@ -59,14 +59,14 @@ class BaselineSettings:
 class LabelingSettings:
     """``reachability.labeling``: the labeling oracle's location and heading filters (paper)."""
 
-    zone_generators: Annotated[Matrix, Field(description="location filter <p0, G>")] = (
-        LABELING_ZONE
-    )
+    zone_generators: Annotated[Matrix, Field(description="location filter <p0, G>")] = LABELING_ZONE
     heading_tolerance: Annotated[
         float, Field(description="rad, a chunk's heading within this of the pedestrian's")
     ] = HEADING_TOLERANCE
 
-    _nulls_are_defaults = model_validator(mode="before")(classmethod(lambda cls, d: without_nulls(d)))
+    _nulls_are_defaults = model_validator(mode="before")(
+        classmethod(lambda cls, d: without_nulls(d))
+    )
 
 
 @section("reachability.physics")
@@ -75,9 +75,7 @@ class PhysicsSettings:
 
     a_max: Annotated[
         float | str,
-        Field(
-            description="m/s² per axis, or auto: the smallest a_max reaching target at 4.8 s"
-        ),
+        Field(description="m/s² per axis, or auto: the smallest a_max reaching target at 4.8 s"),
     ] = 0.5
     target: Annotated[
         float, Field(description="coverage a_max: auto reaches on the validation tracks")
@@ -87,7 +85,9 @@ class PhysicsSettings:
         Field(description=f"{PHYSICS_FRAMES}: the acceleration box on the world axes or turned"),
     ] = "axis"
 
-    _nulls_are_defaults = model_validator(mode="before")(classmethod(lambda cls, d: without_nulls(d)))
+    _nulls_are_defaults = model_validator(mode="before")(
+        classmethod(lambda cls, d: without_nulls(d))
+    )
 
     def __post_init__(self) -> None:
         if not (self.a_max == "auto" or (isinstance(self.a_max, int | float) and self.a_max >= 0)):
@@ -125,7 +125,13 @@ def _nest_flat_names(kwargs: dict[str, Any]) -> dict[str, Any]:
     for flat, (group, key) in FLAT_NAMES.items():
         if flat in kwargs:
             nested = kwargs.get(group)
-            nested = {} if nested is None else dict(vars(nested)) if not isinstance(nested, dict) else dict(nested)
+            nested = (
+                {}
+                if nested is None
+                else dict(vars(nested))
+                if not isinstance(nested, dict)
+                else dict(nested)
+            )
             kwargs[group] = {**nested, key: kwargs.pop(flat)}
     return kwargs
 
@@ -170,9 +176,7 @@ class ReachabilitySettings:
     ] = True
     input_anchor: Annotated[
         str,
-        Field(
-            description="history: chunks as recorded; pedestrian: inputs u_i[k] - u_i[0] + v0"
-        ),
+        Field(description="history: chunks as recorded; pedestrian: inputs u_i[k] - u_i[0] + v0"),
     ] = "history"
     v0: Annotated[
         str,

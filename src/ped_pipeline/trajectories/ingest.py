@@ -184,7 +184,9 @@ class IngestSettings:
         ingest: Mapping[str, Any] | None,
     ) -> IngestSettings:
         """From the top-level parameters and the ``ingest`` group."""
-        return cls(raw_format=raw_format, frame_rate=frame_rate, dt=dt, strict=strict, **ingest or {})
+        return cls(
+            raw_format=raw_format, frame_rate=frame_rate, dt=dt, strict=strict, **ingest or {}
+        )
 
 
 @dataclass

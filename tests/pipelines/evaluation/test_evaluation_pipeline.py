@@ -22,6 +22,7 @@ from ped_pipeline.pipelines.evaluation.nodes import (
     plot_inclusion_vs_area,
     summarise_evaluation,
 )
+from ped_pipeline.pipelines.method_resources.nodes import assemble_method_resources
 from ped_pipeline.pipelines.tianjin_scenarios.nodes import run_tianjin_scenarios
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -74,17 +75,35 @@ def _instances(results: pd.DataFrame) -> pd.DataFrame:
     )
 
 
+def _resources(reachability: dict, *, instances=None, track_split=None, chunk_labels=None):
+    """The ``method_resources`` node's object for ``reachability`` and EVAL (no cluster stage)."""
+    empty = pd.DataFrame()
+    return assemble_method_resources(
+        empty if instances is None else instances,
+        empty,
+        empty if track_split is None else track_split,
+        chunk_labels,
+        *(None,) * 4,
+        reachability,
+        {},
+        {},
+        EVAL,
+    )
+
+
 def test_table_i_and_summary_nodes():
     results = _results()
     params = {**REACH, "methods": METHODS}
-    table, markdown = make_table_i(results, params, EVAL)
+    table, markdown = make_table_i(results, _resources(params))
     picked = table[table["kind"] == "scenario"].set_index("row")["chunk_id"]
     assert picked["cross_now"] == "A/r/P1#0"  # median of 10, 20 is 15: a tie, smaller id
     assert "| A | not_cross | A/r/P3#0 (median of 1) |" in markdown
     split = pd.DataFrame(
         {"track_id": ["A/r/P1", "A/r/P2", "A/r/P3"], "split": ["train", "validation", "test"]}
     )
-    summary, metrics = summarise_evaluation(results, split, {**params, "cv_folds": 3}, EVAL)
+    summary, metrics = summarise_evaluation(
+        results, _resources({**params, "cv_folds": 3}, track_split=split)
+    )
     assert summary["instances"] == 3 and summary["cv_folds"] == 3
     assert summary["encoder"]["instances_whose_track_trained_the_encoder"] == 1
     assert summary["methods"]["raw_clusters"]["conditioned_instances"] == 2
@@ -98,7 +117,8 @@ def test_inclusion_vs_area_adds_only_runs_of_the_same_instances(tmp_path: Path):
     results = _results()
     params = {**REACH, "methods": METHODS}
     split = pd.DataFrame({"track_id": ["A/r/P1", "A/r/P2", "A/r/P3"], "split": "test"})
-    summary, _ = summarise_evaluation(results, split, params, EVAL)
+    resources = _resources(params, instances=_instances(results), track_split=split)
+    summary, _ = summarise_evaluation(results, resources)
     same = {**summary, "setting": "paper"}
     other = {**summary, "setting": "other", "instances": 99}
     (tmp_path / "same.json").write_text(json.dumps(same))
@@ -107,16 +127,16 @@ def test_inclusion_vs_area_adds_only_runs_of_the_same_instances(tmp_path: Path):
         [str(tmp_path / n) for n in ("same.json", "other.json", "none.json")]
     ).load()
     assert [c["setting"] for c in compared] == ["paper", "other"]  # none.json: not run yet
-    figure = plot_inclusion_vs_area(summary, compared, results, _instances(results), params, EVAL)
+    figure = plot_inclusion_vs_area(summary, compared, results, resources)
     assert isinstance(figure, Figure)
     labels = [t.get_text() for t in figure.axes[0].get_legend().get_texts()]
     assert "defaults" in labels and "paper" in labels and "other" not in labels
 
 
 def test_unknown_evaluation_keys_are_errors_naming_them():
-    with pytest.raises(ValueError, match=r"unknown evaluation.figures parameters \['compare'\]"):
+    with pytest.raises(ValueError, match="unknown parameter evaluation.figures.compare"):
         EvaluationSettings.from_params({**EVAL, "figures": {"compare": []}})
-    with pytest.raises(ValueError, match=r"unknown evaluation parameters \['tabel_i'\]"):
+    with pytest.raises(ValueError, match="unknown parameter evaluation.tabel_i: did you mean evaluation.table_i"):
         EvaluationSettings.from_params({**EVAL, "tabel_i": {}})
     settings = EvaluationSettings.from_params(EVAL)
     assert settings.figures.times == (1.0, 2.0, 3.0, 4.8) and not settings.retrain_encoder
@@ -142,9 +162,7 @@ def test_scenarios_without_their_tracks_stop_with_one_line():
     split = pd.DataFrame({"track_id": ["A/r/P1"], "split": ["test"]})
     instances = pd.DataFrame({"instance_id": ["A/r/P1#0"], "intersection": ["A"]})
     with pytest.raises(UserError, match="needs the paper's scenario tracks") as error:
-        run_tianjin_scenarios(
-            instances, pd.DataFrame(), split, None, {}, REACH, None, None, None, None, {}, {}, EVAL
-        )
+        run_tianjin_scenarios({}, _resources(REACH, instances=instances, track_split=split))
     assert "\n" not in str(error.value)
 
 

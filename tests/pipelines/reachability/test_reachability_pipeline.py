@@ -12,6 +12,8 @@ from kedro.io import DataCatalog, MemoryDataset
 from kedro.runner import SequentialRunner
 
 from ped_pipeline.demo.intersection import Geometry, regions_geojson
+from ped_pipeline.pipelines import method_resources
+from ped_pipeline.pipelines.method_resources.nodes import assemble_method_resources
 from ped_pipeline.pipelines.reachability import create_pipeline
 from ped_pipeline.pipelines.reachability.nodes import (
     build_intersection_regions,
@@ -84,6 +86,15 @@ def _params(**overrides) -> dict:
     return params
 
 
+def _resources(params: dict):
+    """The ``method_resources`` of ``params`` (reachability) with no tables: what the nodes that
+    only read the settings need."""
+    empty = pd.DataFrame()
+    return assemble_method_resources(
+        *(empty,) * 4, *("unused",) * 4, params, {}, {}, EVALUATION["evaluation"]
+    )
+
+
 def _run_stage(**overrides) -> dict:
     """The reachability pipeline on the SinD sample (Changchun + Chongqing, no cluster method)."""
     tracks, chunks, split = _sample()
@@ -109,6 +120,8 @@ def _run_stage(**overrides) -> dict:
             "params:intersections": MemoryDataset(intersections),
             "params:raw_dir": MemoryDataset(str(SIND)),
             "params:reachability": MemoryDataset(params),
+            "params:reachability.steps": MemoryDataset(params["steps"]),
+            "params:reachability.regions": MemoryDataset(params["regions"]),
             # Inputs of the cluster methods, which these methods never read.
             **{name: MemoryDataset("unused") for name in CLUSTER_METHOD_INPUTS},
             "params:evaluation": MemoryDataset(EVALUATION["evaluation"]),
@@ -119,6 +132,7 @@ def _run_stage(**overrides) -> dict:
         "intersection_regions",
         "chunk_labels",
         "reachability_instances",
+        "method_resources",
         "reachable_sets",
         "calibration_sets",
         "reachability_summary",
@@ -128,7 +142,7 @@ def _run_stage(**overrides) -> dict:
         *CALIBRATION_OUTPUTS,
     ):
         catalog[name] = KeptDataset()
-    SequentialRunner().run(create_pipeline(), catalog)
+    SequentialRunner().run(create_pipeline() + method_resources.create_pipeline(), catalog)
     return {
         name: catalog.load(name)
         for name in (
@@ -225,8 +239,8 @@ def test_calibration_of_fold_f_ignores_fold_f_through_the_node(cv_run):
     params = {**CALIBRATION["calibration"], "resamples": 1}
     none = pd.DataFrame()
     cv = _params(cv_folds=10)
-    before = calibrate_methods(results, none, params, cv, EVALUATION["evaluation"])[0]
-    after = calibrate_methods(scaled, none, params, cv, EVALUATION["evaluation"])[0]
+    before = calibrate_methods(results, none, params, _resources(cv))[0]
+    after = calibrate_methods(scaled, none, params, _resources(cv))[0]
     key = ["method", "level", "step", "fold"]
     merged = before.merge(after, on=key, suffixes=("", "_scaled"))
     own = merged["fold"] == "3"
@@ -320,8 +334,8 @@ def test_cv_by_intersection_calibrates_each_intersection_on_the_other_only(inter
     params = {**CALIBRATION["calibration"], "resamples": 1}
     loio = _params(cv_folds=10, cv_by="intersection")
     none = pd.DataFrame()
-    before = calibrate_methods(results, none, params, loio, EVALUATION["evaluation"])[0]
-    after = calibrate_methods(scaled, none, params, loio, EVALUATION["evaluation"])[0]
+    before = calibrate_methods(results, none, params, _resources(loio))[0]
+    after = calibrate_methods(scaled, none, params, _resources(loio))[0]
     merged = before.merge(after, on=["method", "level", "step", "fold"], suffixes=("", "_scaled"))
     changchun = merged[merged["fold"] == "0"]
     assert np.array_equal(changchun["lambda"], changchun["lambda_scaled"])
@@ -341,17 +355,15 @@ def test_without_cv_and_without_validation_rows_the_summary_says_not_calibratabl
         }
     )
     lambdas, summary, markdown, metrics, _ = calibrate_methods(
-        rows, rows.assign(split="test"), {}, _params(cv_folds=None), EVALUATION["evaluation"]
+        rows, rows.assign(split="test"), {}, _resources(_params(cv_folds=None))
     )
     assert lambdas.empty and summary.empty and metrics == {}
     assert "not calibratable: no validation or no test instances" in markdown
 
 
 def test_unknown_calibration_key_is_an_error():
-    with pytest.raises(ValueError, match=r"unknown calibration parameters \['level'\]"):
-        calibrate_methods(
-            pd.DataFrame(), pd.DataFrame(), {"level": 0.9}, _params(), EVALUATION["evaluation"]
-        )
+    with pytest.raises(ValueError, match="unknown parameter calibration.level: did you mean"):
+        calibrate_methods(pd.DataFrame(), pd.DataFrame(), {"level": 0.9}, _resources(_params()))
 
 
 def test_regions_labels_and_summary(cv_run):
@@ -394,7 +406,7 @@ def test_summary_node_on_a_hand_made_table():
         }
     )
     report, table, markdown, metrics = summarise_reachable_sets(
-        rows, _params(methods=["baseline", "physics"])
+        rows, _resources(_params(methods=["baseline", "physics"]))
     )
     m = report["methods"]["baseline"]
     assert m["served_share"] == 0.5 and m["inclusion_4.8s"] == 0.5 and m["median_final_area"] == 2.0

@@ -17,6 +17,7 @@ from ped_pipeline.clustering import (
     NOISE,
     NOT_FITTED,
     ClusterIndex,
+    ClusterSettings,
     ClusterSpace,
     chunk_history,
     cluster_report,
@@ -28,6 +29,7 @@ from ped_pipeline.clustering import (
     silhouette_non_noise,
     space_vectors,
 )
+from ped_pipeline.clustering.settings import AnnoySettings, ClusterReportSettings
 
 logger = logging.getLogger(__name__)
 
@@ -51,8 +53,9 @@ def fit_raw_cluster_space(
     """chunks → ``raw_features`` (standardised padding-masked time means), the standardiser
     (history mean and scale per feature, to standardise a new pedestrian the same way), the
     history chunks' clusters and the index (``clustering.fit_raw_space``)."""
-    table, space = fit_raw_space(chunks, history, parameters)
-    _log_space(space, parameters)
+    settings = ClusterSettings.from_params(parameters)
+    table, space = fit_raw_space(chunks, history, settings)
+    _log_space(space, settings)
     return table, space.standardiser.to_dict(), _labels(space), space.index
 
 
@@ -60,8 +63,9 @@ def fit_transformer_cluster_space(
     embeddings: pd.DataFrame, history: pd.DataFrame, parameters: dict[str, Any]
 ) -> tuple[pd.DataFrame, ClusterIndex]:
     """``embeddings`` → the history chunks' clusters and the index of the transformer space."""
-    space = fit_table_space(embeddings, history, parameters, "history vectors")
-    _log_space(space, parameters)
+    settings = ClusterSettings.from_params(parameters)
+    space = fit_table_space(embeddings, history, settings, "history vectors")
+    _log_space(space, settings)
     return _labels(space), space.index
 
 
@@ -69,7 +73,7 @@ def _labels(space: ClusterSpace) -> pd.DataFrame:
     return pd.DataFrame({"chunk_id": space.chunk_ids, "cluster": space.labels})
 
 
-def _log_space(space: ClusterSpace, parameters: dict[str, Any]) -> None:
+def _log_space(space: ClusterSpace, settings: ClusterSettings) -> None:
     labels = space.labels
     logger.info(
         "cluster: %d clusters, %.0f%% noise on %d history chunks",
@@ -81,7 +85,7 @@ def _log_space(space: ClusterSpace, parameters: dict[str, Any]) -> None:
         "cluster: index of %d chunks, threshold %s (%s)",
         len(space.index),
         space.index.threshold,
-        parameters["threshold"]["rule"],
+        settings.threshold.rule,
     )
 
 
@@ -96,7 +100,8 @@ def evaluate_index(
     test_ids = history.loc[~history["in_history"], "chunk_id"].to_numpy()
     queries = space_vectors(space, test_ids, "test vectors").reshape(len(test_ids), index.dimension)
     items = space_vectors(space, index.chunk_ids, "indexed vectors") if len(index) else None
-    assignment, summary = compare_with_exact(index, queries, items, annoy_params["block_elements"])
+    block = AnnoySettings.from_params(annoy_params).block_elements
+    assignment, summary = compare_with_exact(index, queries, items, block)
     summary["threshold_info"] = index.threshold_info
     if "agreement" in summary:
         logger.info(
@@ -168,7 +173,7 @@ def space_report(
             vectors,
             labels,
             hdbscan_params["metric"],
-            report_params["silhouette_max_points"],
+            ClusterReportSettings.from_params(report_params).silhouette_max_points,
             seed,
         ),
         "index": index_summary,

@@ -2,7 +2,8 @@
 pipeline, ``tianjin_scenarios``).
 
 The cluster methods themselves run inside the reachability pipeline's
-``compute_reachable_sets_node``.
+``compute_reachable_sets_node``; the nodes read the run's settings from ``method_resources``
+(the registry adds its node).
 """
 
 from kedro.pipeline import Node, Pipeline
@@ -15,24 +16,19 @@ def create_pipeline(**kwargs) -> Pipeline:
         [
             Node(
                 nodes.make_table_i,
-                inputs=["reachable_sets", "params:reachability", "params:evaluation"],
+                inputs=["reachable_sets", "method_resources"],
                 outputs=["table_i", "table_i_markdown"],
                 name="build_table_i_node",
             ),
             Node(
                 nodes.summarise_evaluation,
-                inputs=[
-                    "reachable_sets",
-                    "track_split",
-                    "params:reachability",
-                    "params:evaluation",
-                ],
+                inputs=["reachable_sets", "method_resources"],
                 outputs=["evaluation_summary", "evaluation_metrics"],
                 name="summarise_evaluation_node",
             ),
             Node(
                 nodes.plot_inclusion_vs_horizon,
-                inputs=["reachable_sets", "params:reachability", "params:evaluation"],
+                inputs=["reachable_sets", "method_resources"],
                 outputs="inclusion_horizon_figure",
                 name="plot_inclusion_vs_horizon_node",
             ),
@@ -42,9 +38,7 @@ def create_pipeline(**kwargs) -> Pipeline:
                     "evaluation_summary",
                     "compared_evaluation_summaries",
                     "reachable_sets",
-                    "reachability_instances",
-                    "params:reachability",
-                    "params:evaluation",
+                    "method_resources",
                 ],
                 outputs="inclusion_area_figure",
                 name="plot_inclusion_vs_area_node",
@@ -54,19 +48,8 @@ def create_pipeline(**kwargs) -> Pipeline:
                 inputs=[
                     "table_i",
                     "reachable_sets",
-                    "reachability_instances",
-                    "chunks",
-                    "track_split",
-                    "chunk_labels",
                     "intersection_regions",
-                    "params:reachability",
-                    "embeddings",
-                    "raw_feature_standardiser",
-                    "raw_cluster_index",
-                    "transformer_cluster_index",
-                    "params:cluster",
-                    "params:train",
-                    "params:evaluation",
+                    "method_resources",
                 ],
                 outputs="table_i_scenarios_figure",
                 name="plot_table_i_scenarios_node",

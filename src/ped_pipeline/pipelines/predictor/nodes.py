@@ -8,8 +8,8 @@ import pandas as pd
 from mlflow.exceptions import MlflowException
 from mlflow.protos.databricks_pb2 import INVALID_PARAMETER_VALUE
 
-from ped_pipeline.clustering import ClusterIndex
 from ped_pipeline.encoder import TrajectoryEncoder
+from ped_pipeline.evaluation.method_table import MethodResources
 from ped_pipeline.predict import PredictInputError
 from ped_pipeline.predict.bundle import PredictorBundle, assemble_bundle
 from ped_pipeline.predict.predictor import Predictor
@@ -18,15 +18,8 @@ logger = logging.getLogger(__name__)
 
 
 def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument per input)
-    chunks: pd.DataFrame,
-    track_split: pd.DataFrame,
-    chunk_labels: pd.DataFrame,
-    reachability_instances: pd.DataFrame,
+    method_resources: MethodResources,
     intersection_regions: dict,
-    embeddings: pd.DataFrame,
-    raw_feature_standardiser: dict,
-    raw_cluster_index: ClusterIndex,
-    transformer_cluster_index: ClusterIndex,
     encoder_model: TrajectoryEncoder,
     encoder_normalisation: dict,
     calibration: pd.DataFrame,
@@ -45,17 +38,19 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
         "embed": embed,
         "intersections": sorted(intersections or {}),
     }
+    resources = method_resources
+    products = resources.products
     bundle = assemble_bundle(
-        chunks=chunks,
-        track_split=track_split,
-        chunk_labels=chunk_labels,
-        instances=reachability_instances,
+        chunks=resources.chunks,
+        track_split=resources.track_split,
+        chunk_labels=resources.chunk_labels,
+        instances=resources.instances,
         regions=intersection_regions,
         parameters=parameters,
-        embeddings=embeddings,
-        raw_standardiser=raw_feature_standardiser,
-        raw_index=raw_cluster_index,
-        transformer_index=transformer_cluster_index,
+        embeddings=products.embeddings,
+        raw_standardiser=products.raw_feature_standardiser,
+        raw_index=products.raw_cluster_index,
+        transformer_index=products.transformer_cluster_index,
         encoder=encoder_model,
         normalisation=encoder_normalisation,
         calibration=calibration,

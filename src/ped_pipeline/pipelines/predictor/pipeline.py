@@ -17,15 +17,8 @@ def create_pipeline(**kwargs) -> Pipeline:
                 inputs={
                     name: name
                     for name in (
-                        "chunks",
-                        "track_split",
-                        "chunk_labels",
-                        "reachability_instances",
+                        "method_resources",
                         "intersection_regions",
-                        "embeddings",
-                        "raw_feature_standardiser",
-                        "raw_cluster_index",
-                        "transformer_cluster_index",
                         "encoder_model",
                         "encoder_normalisation",
                         "calibration",

@@ -1,5 +1,6 @@
-"""reachability: regions → oracle labels; tracks → instances; → reachable_sets → summary and
-calibration (without CV on calibration_sets, train-only history) → the equal-coverage Table I."""
+"""reachability: regions → oracle labels; tracks → instances; method_resources (the registry adds
+its node) → reachable_sets → summary and calibration (without CV on calibration_sets, train-only
+history) → the equal-coverage Table I."""
 
 from kedro.pipeline import Node, Pipeline
 
@@ -25,7 +26,7 @@ def create_pipeline(demo_regions: bool = False, **kwargs) -> Pipeline:
                 inputs=[
                     "params:intersections",
                     "params:raw_dir",
-                    "params:reachability",
+                    "params:reachability.regions",
                     *(["demo_regions"] if demo_regions else []),
                 ],
                 outputs="intersection_regions",
@@ -39,49 +40,25 @@ def create_pipeline(demo_regions: bool = False, **kwargs) -> Pipeline:
             ),
             Node(
                 build_reachability_instances,
-                inputs=["tracks", "params:reachability"],
+                inputs=["tracks", "params:reachability.steps"],
                 outputs="reachability_instances",
                 name="build_instances_node",
             ),
             Node(
                 compute_reachable_sets,
-                inputs=[
-                    "reachability_instances",
-                    "chunks",
-                    "track_split",
-                    "chunk_labels",
-                    "params:reachability",
-                    # what the cluster methods need (docs/evaluation.md)
-                    "embeddings",
-                    "raw_feature_standardiser",
-                    "raw_cluster_index",
-                    "transformer_cluster_index",
-                    "params:cluster",
-                    "params:train",
-                    "params:evaluation",
-                ],
+                inputs="method_resources",  # what the methods need (docs/evaluation.md)
                 outputs="reachable_sets",
                 name="compute_reachable_sets_node",
             ),
             Node(
                 compute_calibration_sets,
-                inputs=[
-                    "reachability_instances",
-                    "chunks",
-                    "track_split",
-                    "chunk_labels",
-                    "params:reachability",
-                    "embeddings",
-                    "params:cluster",
-                    "params:train",
-                    "params:evaluation",
-                ],
+                inputs="method_resources",
                 outputs="calibration_sets",
                 name="compute_calibration_sets_node",
             ),
             Node(
                 summarise_reachable_sets,
-                inputs=["reachable_sets", "params:reachability"],
+                inputs=["reachable_sets", "method_resources"],
                 outputs=[
                     "reachability_summary",
                     "reachability_summary_table",
@@ -96,8 +73,7 @@ def create_pipeline(demo_regions: bool = False, **kwargs) -> Pipeline:
                     "reachable_sets",
                     "calibration_sets",
                     "params:calibration",
-                    "params:reachability",
-                    "params:evaluation",
+                    "method_resources",
                 ],
                 outputs=[
                     "calibration",

@@ -14,21 +14,7 @@ def create_pipeline(**kwargs) -> Pipeline:
         [
             Node(
                 nodes.run_tianjin_scenarios,
-                inputs=[
-                    "reachability_instances",
-                    "chunks",
-                    "track_split",
-                    "chunk_labels",
-                    "intersection_regions",
-                    "params:reachability",
-                    "embeddings",
-                    "raw_feature_standardiser",
-                    "raw_cluster_index",
-                    "transformer_cluster_index",
-                    "params:cluster",
-                    "params:train",
-                    "params:evaluation",
-                ],
+                inputs=["intersection_regions", "method_resources"],
                 outputs=[
                     "scenario_reachable_sets",
                     "tianjin_scenarios",

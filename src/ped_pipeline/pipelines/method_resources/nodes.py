@@ -1,0 +1,47 @@
+"""Nodes of the method_resources pipeline: the run's settings parsed once, with the history bank
+and the cluster products, into one ``MethodResources``."""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from ped_pipeline.clustering import ClusterIndex
+from ped_pipeline.evaluation.method_table import ClusterProducts, MethodResources
+from ped_pipeline.evaluation.settings import EvaluationSettings
+from ped_pipeline.selection.settings import ReachabilitySettings
+
+
+def assemble_method_resources(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument per input)
+    reachability_instances: pd.DataFrame,
+    chunks: pd.DataFrame,
+    track_split: pd.DataFrame,
+    chunk_labels: pd.DataFrame,
+    embeddings: pd.DataFrame,
+    raw_feature_standardiser: dict,
+    raw_cluster_index: ClusterIndex,
+    transformer_cluster_index: ClusterIndex,
+    reachability: dict,
+    cluster: dict,
+    train: dict,
+    evaluation: dict,
+) -> MethodResources:
+    """The ``reachability`` and ``evaluation`` settings (parsed here, once per run), the history
+    bank and the cluster products (docs/evaluation.md)."""
+    evaluation_settings = EvaluationSettings.from_params(evaluation)
+    return MethodResources(
+        settings=ReachabilitySettings.from_params(reachability),
+        evaluation=evaluation_settings,
+        instances=reachability_instances,
+        chunks=chunks,
+        track_split=track_split,
+        chunk_labels=chunk_labels,
+        products=ClusterProducts(
+            embeddings,
+            raw_feature_standardiser,
+            raw_cluster_index,
+            transformer_cluster_index,
+            cluster,
+            train,
+            evaluation_settings,
+        ),
+    )

@@ -1,0 +1,38 @@
+"""method_resources: reachability_instances, the history bank and the cluster products →
+``method_resources`` (memory only). The registry adds it to every pipeline whose nodes read it
+(reachability, evaluation, tianjin_scenarios, predictor), so each still runs alone."""
+
+from kedro.pipeline import Node, Pipeline
+
+from .nodes import assemble_method_resources
+
+METHOD_RESOURCES = "method_resources"
+
+
+def create_pipeline(**kwargs) -> Pipeline:
+    return Pipeline(
+        [
+            Node(
+                assemble_method_resources,
+                inputs={
+                    name: name
+                    for name in (
+                        "reachability_instances",
+                        "chunks",
+                        "track_split",
+                        "chunk_labels",
+                        "embeddings",
+                        "raw_feature_standardiser",
+                        "raw_cluster_index",
+                        "transformer_cluster_index",
+                    )
+                }
+                | {
+                    name: f"params:{name}"
+                    for name in ("reachability", "cluster", "train", "evaluation")
+                },
+                outputs=METHOD_RESOURCES,
+                name="assemble_method_resources_node",
+            )
+        ]
+    )
