@@ -63,8 +63,8 @@ def test_wrong_input_shape_and_bad_config_are_clear_errors():
         model(torch.zeros(2, 60, 6), torch.zeros(2, 60, dtype=torch.bool))
     with pytest.raises(ValueError, match="divisible"):
         EncoderConfig(d_model=30, n_heads=4)
-    with pytest.raises(ValueError, match="unknown model setting"):
-        EncoderConfig.from_dict({"d_model": 16, "width": 3})
+    with pytest.raises(ValueError, match="unknown parameter train.model.width"):
+        EncoderConfig.from_params({"d_model": 16, "width": 3})
 
 
 def test_input_projection_is_scaled_by_sqrt_d_model():

@@ -13,6 +13,7 @@ import torch
 from ped_pipeline.encoder import (
     EncoderConfig,
     TrainConfig,
+    TrainSettings,
     embed_chunks,
     fit_normaliser,
     learning_check,
@@ -160,8 +161,8 @@ def test_bad_inputs_are_clear_errors(sind_chunks):
         )
     with pytest.raises(ValueError, match="loss"):
         TrainConfig(loss="huber")
-    with pytest.raises(ValueError, match=r"unknown train setting\(s\) \['learning_rat'\]"):
-        TrainConfig.from_dict({"learning_rat": 0.1, "model": {}})
+    with pytest.raises(ValueError, match="unknown parameter train.learning_rat: did you mean"):
+        TrainSettings.from_params({"learning_rat": 0.1, "model": {}})
 
 
 def test_loss_counts_all_real_values_or_hidden_ones():

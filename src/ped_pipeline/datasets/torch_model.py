@@ -59,7 +59,7 @@ def model_from_checkpoint(
             )
             raise DatasetError(f"{source}: the model was saved with other sizes ({detail})")
     try:
-        model = TrajectoryEncoder(EncoderConfig.from_dict(stored))
+        model = TrajectoryEncoder(EncoderConfig.from_params(stored))
     except (TypeError, ValueError) as error:
         raise DatasetError(f"{source}: invalid model config {stored}: {error}") from error
     wanted = model.state_dict()

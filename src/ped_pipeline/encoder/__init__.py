@@ -16,7 +16,7 @@ from ped_pipeline.encoder.model import (
     TrajectoryEncoder,
 )
 from ped_pipeline.encoder.normalisation import Normaliser, fit_normaliser
-from ped_pipeline.encoder.train import TrainConfig, TrainResult, train_encoder
+from ped_pipeline.encoder.train import TrainConfig, TrainResult, TrainSettings, train_encoder
 
 __all__ = [
     "SIZE_FIELDS",
@@ -25,6 +25,7 @@ __all__ = [
     "MaskedBatchNorm1d",
     "Normaliser",
     "TrainConfig",
+    "TrainSettings",
     "TrainResult",
     "TrajectoryEncoder",
     "chunk_mean_fill",

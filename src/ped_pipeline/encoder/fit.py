@@ -6,16 +6,16 @@ encoders of cross-validation and by the benchmark; embeddings then come from
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
-from ped_pipeline.masking import MaskingConfig, hardening_schedule, validation_masks
+from ped_pipeline.masking import hardening_schedule, validation_masks
 
 from .model import EncoderConfig
 from .normalisation import Normaliser, fit_normaliser
-from .train import TrainConfig, TrainResult, train_encoder
+from .train import TrainResult, TrainSettings, train_encoder
 
 
 @dataclass
@@ -41,21 +41,17 @@ def fit_encoder(
     """Fit an encoder on chunks in raw units (N, L, F) with padding (N, L), with the ``train``
     parameters (``normalisation``, ``masking``, ``model`` and the training settings);
     ``on_epoch`` receives each epoch's history entry (``train_encoder``)."""
-    norm = dict(params.get("normalisation") or {})
-    normaliser = fit_normaliser(
-        train_values,
-        train_padding,
-        norm.get("method", "standard"),
-        norm.get("position_frame", "absolute"),
+    settings = TrainSettings.from_params(params)
+    norm, masking = settings.normalisation, settings.masking
+    normaliser = fit_normaliser(train_values, train_padding, norm.method, norm.position_frame)
+    schedule = hardening_schedule(settings.max_epochs, masking)
+    masks = validation_masks(
+        val_padding, val_values.shape[-1], schedule, masking, seed=settings.seed
     )
-    masking = MaskingConfig(**dict(params.get("masking") or {}))
-    config = TrainConfig.from_dict(dict(params))
-    schedule = hardening_schedule(config.max_epochs, masking)
-    masks = validation_masks(val_padding, val_values.shape[-1], schedule, masking, seed=config.seed)
     result = train_encoder(
-        EncoderConfig.from_dict(dict(params.get("model") or {})),
+        data_sizes(settings.model, params, train_values),
         masking,
-        config,
+        settings,
         schedule,
         train_values=normaliser.transform(train_values, train_padding),
         train_padding=train_padding,
@@ -65,3 +61,13 @@ def fit_encoder(
         on_epoch=on_epoch,
     )
     return FittedEncoder(normaliser, schedule, masks, result)
+
+
+def data_sizes(model: EncoderConfig, params: Any, values: np.ndarray) -> EncoderConfig:
+    """``model`` with the sizes of the chunks ``values`` (N, L, F), facts of the data stated once
+    (``chunking.chunk_length`` and the chunks' feature columns): ``max_len`` = L, ``n_features``
+    = F. A size the parameters still set (``train.model.max_len`` / ``n_features``, deprecated
+    aliases) is kept, so that a mismatch stops the fit naming it."""
+    given = (params.get("model") or {}) if isinstance(params, Mapping) else {}
+    sizes = {"max_len": int(values.shape[1]), "n_features": int(values.shape[-1])}
+    return replace(model, **{k: v for k, v in sizes.items() if k not in given})

@@ -16,12 +16,14 @@ model which inputs were hidden (on by default; off gives the paper's 602,886 par
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict
 
 import torch
 from torch import Tensor, nn
 from torch.nn import functional as F
 from torch.utils.checkpoint import checkpoint
+
+from ped_pipeline.parameter_model import section
 
 ACTIVATIONS = ("relu", "gelu")
 POSITIONAL_ENCODINGS = ("learnable", "fixed")
@@ -29,9 +31,11 @@ POSITIONAL_ENCODINGS = ("learnable", "fixed")
 SIZE_FIELDS = ("n_features", "max_len", "d_model", "n_heads", "n_layers", "d_ff", "mask_channel")
 
 
-@dataclass
+@section("train.model", frozen=False)
 class EncoderConfig:
-    """Every size of the model; the model is built from this and nothing else."""
+    """``train.model``: every size of the model; the model is built from this and nothing else.
+    ``n_features`` and ``max_len`` are the data's (the chunks' features and
+    ``chunking.chunk_length``): the encoder's fit sets them."""
 
     n_features: int = 6  # x, y, vx, vy, ax, ay
     max_len: int = 50  # chunk length d_c
@@ -60,14 +64,6 @@ class EncoderConfig:
         for name in ("n_features", "max_len", "d_model", "n_heads", "n_layers", "d_ff"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"model.{name}={getattr(self, name)} must be >= 1")
-
-    @classmethod
-    def from_dict(cls, config: dict) -> EncoderConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(config) - known)
-        if unknown:
-            raise ValueError(f"unknown model setting(s) {unknown}; known: {sorted(known)}")
-        return cls(**config)
 
     def to_dict(self) -> dict:
         return asdict(self)

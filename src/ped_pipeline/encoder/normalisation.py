@@ -10,14 +10,33 @@ Padded steps stay 0 in every case. A hidden value is later zeroed in this normal
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Annotated
 
 import numpy as np
+from pydantic import Field
 
+from ped_pipeline.parameter_model import section
 from ped_pipeline.trajectories import Standardiser
 
 METHODS = ("standard", "none")
 POSITION_FRAMES = ("absolute", "chunk_start")
 POSITION_COLUMNS = (0, 1)  # x, y in FEATURES order
+
+
+@section("train.normalisation")
+class NormalisationSettings:
+    """``train.normalisation``: how the encoder's inputs are normalised."""
+
+    method: Annotated[
+        str,
+        Field(description=f"{METHODS}: per-feature z-score fitted on train, or raw units (paper)"),
+    ] = "standard"
+    position_frame: Annotated[
+        str, Field(description=f"{POSITION_FRAMES}: positions as given or minus the chunk's row 0")
+    ] = "absolute"
+
+    def __post_init__(self) -> None:
+        Normaliser(self.method, self.position_frame)  # the normaliser's own checks
 
 
 @dataclass

@@ -17,13 +17,15 @@ import random
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import torch
 
 from ped_pipeline.encoder.model import EncoderConfig, TrajectoryEncoder
+from ped_pipeline.encoder.normalisation import NormalisationSettings
 from ped_pipeline.masking import MaskingConfig, noise_mask
+from ped_pipeline.parameter_model import section
 from ped_pipeline.progress import progress
 
 logger = logging.getLogger(__name__)
@@ -31,12 +33,11 @@ logger = logging.getLogger(__name__)
 LOSSES = ("all", "masked")
 PRECISIONS = ("float32", "bfloat16")
 LR_SCHEDULES = ("constant", "cosine")
-SECTIONS = ("masking", "normalisation", "model")  # nested in the train parameters, not TrainConfig
 
 
-@dataclass
+@section("train", frozen=False)
 class TrainConfig:
-    """Optimisation settings; defaults are the paper's (docs/method.md §3)."""
+    """The optimisation settings of ``train``; defaults are the paper's (docs/method.md §3)."""
 
     max_epochs: int = 37
     batch_size: int = 256
@@ -75,19 +76,18 @@ class TrainConfig:
                 f"train.max_epochs={self.max_epochs} and batch_size={self.batch_size} must be >= 1"
             )
 
-    @classmethod
-    def from_dict(cls, params: dict, sections: tuple[str, ...] = SECTIONS) -> TrainConfig:
-        """The ``train`` parameters without their nested ``sections``; an unknown key is an error."""
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(params) - known - set(sections))
-        if unknown:
-            raise ValueError(
-                f"unknown train setting(s) {unknown}; known: {sorted(known | set(sections))}"
-            )
-        return cls(**{k: v for k, v in params.items() if k in known})
-
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+@section("train", frozen=False)
+class TrainSettings(TrainConfig):
+    """The whole ``train:`` section: the optimisation settings with the ``masking``,
+    ``normalisation`` and ``model`` groups."""
+
+    masking: MaskingConfig = field(default_factory=MaskingConfig)
+    normalisation: NormalisationSettings = field(default_factory=NormalisationSettings)
+    model: EncoderConfig = field(default_factory=EncoderConfig)
 
 
 @dataclass

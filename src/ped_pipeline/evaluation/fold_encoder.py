@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ped_pipeline.encoder import TrainConfig, embed_raw_chunks, fit_encoder
+from ped_pipeline.encoder import TrainSettings, embed_raw_chunks, fit_encoder
 from ped_pipeline.selection.clusters import VectorTable
 from ped_pipeline.trajectories import chunk_tensor, track_of
 
@@ -90,7 +90,7 @@ def _train_and_embed(training: EncoderTraining, history_tracks: set) -> VectorTa
         int(validation.sum()),
         fitted.result.best_epoch,
     )
-    config = TrainConfig.from_dict(params)
+    config = TrainSettings.from_params(params)
     vectors = embed_raw_chunks(
         fitted.result.model,
         fitted.normaliser,

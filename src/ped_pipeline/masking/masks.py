@@ -16,17 +16,20 @@ The hardening schedule makes the task harder as training goes on: every ``harden
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 
 import numpy as np
+
+from ped_pipeline.parameter_model import section
 
 DISTRIBUTIONS = ("bernoulli", "geometric")
 MODES = ("concurrent", "separate")
 
 
-@dataclass(frozen=True)
+@section("train.masking")
 class MaskingConfig:
-    """Every masking setting; defaults are the paper's (docs/method.md §3)."""
+    """``train.masking``: every masking setting; defaults are the paper's (docs/method.md §3).
+    The keys' meanings: conf/base/parameters_train.yml and this module's docstring."""
 
     distribution: str = "bernoulli"
     mode: str = "concurrent"

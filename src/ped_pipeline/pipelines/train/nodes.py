@@ -29,7 +29,8 @@ logger = logging.getLogger(__name__)
 def split_chunks(chunks: pd.DataFrame, track_split: pd.DataFrame, model: dict) -> tuple[dict, dict]:
     """chunks + track_split → the train and validation chunk sets (test chunks are left out).
 
-    Raises a ``ValueError`` when a split is empty or the chunk length is not ``model.max_len``.
+    Raises a ``ValueError`` when a split is empty, or when ``model.max_len`` (a deprecated alias:
+    the encoder's length is the chunks', ``chunking.chunk_length``) is set and differs.
     """
     missing = sorted(
         {"chunk_id", "track_id", "step", "is_padding", *FEATURES} - set(chunks.columns)
@@ -37,8 +38,8 @@ def split_chunks(chunks: pd.DataFrame, track_split: pd.DataFrame, model: dict) -
     if missing:
         raise ValueError(f"chunks lacks column(s) {missing}")
     ids, values, padding = chunk_tensor(chunks)
-    max_len = EncoderConfig.from_dict(dict(model)).max_len
-    if values.shape[1] != max_len:
+    max_len = EncoderConfig.from_params(model).max_len
+    if "max_len" in model and values.shape[1] != max_len:
         raise ValueError(
             f"chunks have {values.shape[1]} steps, the encoder expects model.max_len={max_len}"
         )
