@@ -142,7 +142,7 @@ def key_tree(annotation: Any) -> dict[str, Any] | None:
         return {name: key_tree(field.annotation) for name, field in annotation.model_fields.items()}
     if hasattr(annotation, "__pydantic_fields__"):
         return {
-            name: key_tree(field.annotation)
+            field.alias or name: key_tree(field.annotation)
             for name, field in annotation.__pydantic_fields__.items()
         }
     if dataclasses.is_dataclass(annotation):

@@ -249,7 +249,7 @@ def test_default_size_is_about_1650_chunks():
 def test_config_rejects_unknown_or_bad_parameters():
     with pytest.raises(ValueError, match="unknown parameter"):
         DemoConfig.from_params({"n_pedestrian": 3})
-    with pytest.raises(ValueError, match=r"demo\.walking: unknown parameter"):
+    with pytest.raises(ValueError, match=r"unknown parameter demo\.walking\.speed"):
         DemoConfig.from_params({"walking": {"speed": 1.0}})
     with pytest.raises(ValueError, match="behaviour_mix"):
         DemoConfig.from_params({"behaviour_mix": {"jaywalk": 1.0}})

@@ -52,7 +52,9 @@ def test_a_bad_space_stops_with_a_line_naming_the_key(space, message):
 
 def test_the_configured_space_is_valid_and_an_unknown_tune_key_is_refused():
     check_space(BASE["tune"]["space"], PARAMS)
-    with pytest.raises(UserError, match=r"unknown tune key\(s\) \['samples'\]"):
+    with pytest.raises(
+        UserError, match="unknown parameter tune.samples: did you mean tune.num_samples"
+    ):
         TuneSettings.from_params({**BASE["tune"], "samples": 3})
     with pytest.raises(UserError, match="tune.objective.method must be one of"):
         TuneSettings.from_params({**BASE["tune"], "objective": {"method": "nearest"}})

@@ -103,3 +103,16 @@ class ClusterSettings:
                 f"cluster.history_splits {sorted(unknown)} are not splits; expected a subset "
                 f"of {SPLITS}"
             )
+
+
+@section("demo_scoring")
+class DemoScoringSettings:
+    """The ``demo_scoring:`` parameters: the demo's clusters against its ground truth (the seed of
+    the random relabellings is ``cluster.seed``)."""
+
+    ground_truth_columns: Annotated[
+        tuple[str, ...], Field(description="columns of demo_ground_truth_chunks")
+    ] = ("phase", "oracle_label", "behaviour")
+    n_random: Annotated[
+        int, Field(ge=0, description="random relabellings (same cluster sizes) beside ARI, purity")
+    ] = 10

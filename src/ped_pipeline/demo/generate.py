@@ -22,14 +22,14 @@ How a track is made (all pedestrians at once, numpy):
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 import pandas as pd
+from pydantic import Field, model_validator
 from scipy.ndimage import gaussian_filter1d
 from scipy.signal import savgol_filter
 
@@ -53,13 +53,14 @@ from ped_pipeline.demo.behaviours import (
 )
 from ped_pipeline.demo.intersection import ARMS, Geometry, regions_geojson, rotate_quarter, to_world
 from ped_pipeline.demo.lights import DT, MS_PER_FRAME, SignalPlan
+from ped_pipeline.parameter_model import keyword_inputs, section
 
 FEATURES = ("x", "y", "vx", "vy", "ax", "ay")
 DECIMALS = 4  # 0.1 mm, 0.1 mm/s: written values are rounded, so files are compact and exact
 COMPASS = ("E", "NE", "N", "NW", "W", "SW", "S", "SE")
 
 
-@dataclass(frozen=True)
+@section("demo.noise")
 class Noise:
     """Measurement and body noise added to the smooth paths (m)."""
 
@@ -69,7 +70,7 @@ class Noise:
     sway_hz: tuple[float, float] = (0.8, 1.0)  # stride frequency range
 
 
-@dataclass(frozen=True)
+@section("demo.smoothing")
 class Smoothing:
     """Smoothing of the ideal motion and the derivative filter (s, samples)."""
 
@@ -85,16 +86,29 @@ class Smoothing:
                 raise ValueError(f"demo smoothing: windows must be odd and > order, got {self}")
 
 
-@dataclass(frozen=True)
+def _every_behaviour(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """A given ``behaviour_mix`` lists every behaviour (those it leaves out: 0)."""
+    if kwargs.get("behaviour_mix") is not None:
+        kwargs["behaviour_mix"] = {**{b: 0.0 for b in BEHAVIOURS}, **dict(kwargs["behaviour_mix"])}
+    return kwargs
+
+
+@section("demo")
 class DemoConfig:
-    """Everything the demo depends on; ``from_params`` reads the ``demo:`` parameters."""
+    """Everything the demo depends on (the ``demo:`` parameters but ``output_dir``; their
+    meanings: conf/base/parameters_demo_data.yml and docs/demo_data.md)."""
 
     seed: int = 20240601
-    n_pedestrians: int = 220
-    n_recordings: int = 4
+    n_pedestrians: Annotated[int, Field(description="tracks in all")] = 220
+    n_recordings: Annotated[
+        int, Field(description="Demo/demo_001 … ; pedestrians are spread evenly over them")
+    ] = 4
     recording_duration_s: float = 600.0
-    intersection: str = "Demo"
-    behaviour_mix: Mapping[str, float] = field(
+    intersection: Annotated[str, Field(description="the intersection's name")] = "Demo"
+    behaviour_mix: Annotated[
+        dict[str, float],
+        Field(description="fractions (normalised); counts are exact (largest remainder)"),
+    ] = field(
         default_factory=lambda: {
             "cross_green": 0.25,
             "wait_then_cross": 0.2,
@@ -104,11 +118,15 @@ class DemoConfig:
             "stand": 0.1,
         }
     )
-    geometry: Geometry = Geometry()
-    lights: SignalPlan = SignalPlan()
-    walking: Walking = Walking()
-    noise: Noise = Noise()
-    smoothing: Smoothing = Smoothing()
+    geometry: Geometry = field(default_factory=Geometry)
+    lights: SignalPlan = field(default_factory=SignalPlan)
+    walking: Walking = field(default_factory=Walking)
+    noise: Noise = field(default_factory=Noise)
+    smoothing: Smoothing = field(default_factory=Smoothing)
+
+    _every_behaviour = model_validator(mode="before")(
+        classmethod(lambda cls, data: keyword_inputs(data, _every_behaviour))
+    )
 
     def __post_init__(self) -> None:
         if self.n_pedestrians < 1 or self.n_recordings < 1:
@@ -130,39 +148,18 @@ class DemoConfig:
                 "demo.recording_duration_s is too short for the signal cycle and walks"
             )
 
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any]) -> DemoConfig:
-        """Build from a (possibly partial) parameters mapping; unknown keys are an error."""
-        parts = {
-            "geometry": Geometry,
-            "lights": SignalPlan,
-            "walking": Walking,
-            "noise": Noise,
-            "smoothing": Smoothing,
-        }
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(params) - names
-        if unknown:
-            raise ValueError(
-                f"demo: unknown parameter(s) {sorted(unknown)}; expected some of {sorted(names)}"
-            )
-        values: dict[str, Any] = {}
-        for key, value in params.items():
-            if key in parts:
-                allowed = {f.name: f for f in dataclasses.fields(parts[key])}
-                bad = set(value) - set(allowed)
-                if bad:
-                    raise ValueError(
-                        f"demo.{key}: unknown parameter(s) {sorted(bad)}; expected some of {sorted(allowed)}"
-                    )
-                values[key] = parts[key](
-                    **{k: tuple(v) if isinstance(v, list | tuple) else v for k, v in value.items()}
-                )
-            elif key == "behaviour_mix":
-                values[key] = {**{b: 0.0 for b in BEHAVIOURS}, **dict(value)}
-            else:
-                values[key] = value
-        return cls(**values)
+
+@section("demo")
+class DemoSettings(DemoConfig):
+    """The whole ``demo:`` section: the generator's settings and where the pipeline writes."""
+
+    output_dir: Annotated[
+        str | None,
+        Field(
+            description="the demo's raw folder, written only when raw_dir (data_processing) is "
+            "this folder"
+        ),
+    ] = None
 
 
 @dataclass

@@ -7,12 +7,27 @@ embeddings on every run.
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import numpy as np
 import torch
+from pydantic import Field
 
 from ped_pipeline.encoder.model import TrajectoryEncoder
 from ped_pipeline.encoder.normalisation import Normaliser
 from ped_pipeline.encoder.train import resolve_device, torch_settings
+from ped_pipeline.parameter_model import section
+
+
+@section("embed")
+class EmbedSettings:
+    """The ``embed:`` parameters: how every chunk is embedded with the trained encoder."""
+
+    batch_size: Annotated[int, Field(ge=1, description="chunks per forward pass")] = 256
+    device: Annotated[str, Field(description="auto: CUDA when present, else CPU")] = "auto"
+    num_threads: Annotated[int | None, Field(description="torch CPU threads; null = all cores")] = (
+        None
+    )
 
 
 def _batches(

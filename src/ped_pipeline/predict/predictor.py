@@ -25,6 +25,7 @@ import torch
 from shapely.geometry import shape
 
 from ped_pipeline.encoder import Normaliser, TrajectoryEncoder, embed_raw_chunks
+from ped_pipeline.encoder.embed import EmbedSettings
 from ped_pipeline.evaluation.calibration import PREDICTOR_FOLDS
 from ped_pipeline.evaluation.settings import EvaluationSettings
 from ped_pipeline.reachability import Zonotope
@@ -141,7 +142,7 @@ class Predictor:
             intersections=tuple(sorted(known)),
             extents=extents,
             steps=int(selection.steps),
-            embed_batch_size=int((params.get("embed") or {}).get("batch_size", 256)),
+            embed_batch_size=EmbedSettings.from_params(params.get("embed")).batch_size,
         )
 
     @classmethod

@@ -24,10 +24,11 @@ import shutil
 import tempfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 import pandas as pd
+from pydantic import Field
 
 from ped_pipeline.encoder import embed_raw_chunks, fit_encoder
 from ped_pipeline.errors import UserError
@@ -35,6 +36,7 @@ from ped_pipeline.evaluation.calibration import calibrate, gauge_table
 from ped_pipeline.evaluation.fold_encoder import EncoderTraining
 from ped_pipeline.evaluation.method_table import ClusterProducts, method_table
 from ped_pipeline.evaluation.settings import EvaluationSettings
+from ped_pipeline.parameter_model import section
 from ped_pipeline.selection.settings import METHOD_NAMES, PHYSICS, ReachabilityConfig
 
 from .runtime import ray_session, require_ray
@@ -49,78 +51,119 @@ OBJECTIVE_METHODS = (*(m for m in METHOD_NAMES if m != "labeling"), PHYSICS)
 WHERE = "conf/base/parameters_tune.yml"
 
 
-@dataclass(frozen=True)
-class TuneSettings:
-    """The ``tune:`` parameters (docs/scale.md); an unknown key is an error naming it."""
+@section("tune.resources_per_trial", error=UserError)
+class TrialResources:
+    """``tune.resources_per_trial``."""
 
-    space: dict[str, dict[str, Any]]
-    num_samples: int = 8
-    max_concurrent_trials: int = 2
-    cpus_per_trial: float = 1.0
-    gpus_per_trial: float = 0.0
-    algorithm: str = "optuna"
-    seed: int = 42
-    scheduler: str = "asha"
-    grace_period: int = 1
-    reduction_factor: int = 2
-    coverage: float = 0.9
-    method: str = "raw_clusters"
-    inner_folds: int = 3
-    address: str | None = None
-    num_cpus: int | None = None
-    storage_path: str | None = None
+    cpu: Annotated[
+        float,
+        Field(description="Ray CPUs per trial (its torch threads when train.num_threads is null)"),
+    ] = 1.0
+    gpu: Annotated[
+        float, Field(description="Ray GPUs per trial (train.device: auto then trains on it)")
+    ] = 0.0
 
-    @classmethod
-    def from_params(cls, params: Mapping[str, Any]) -> TuneSettings:
-        p = copy.deepcopy(dict(params))
-        sections = {
-            "search": {"algorithm", "seed"},
-            "scheduler": {"name", "grace_period", "reduction_factor"},
-            "objective": {"coverage", "method", "inner_folds"},
-            "ray": {"address", "num_cpus", "storage_path"},
-            "resources_per_trial": {"cpu", "gpu"},
-        }
-        known = {"space", "num_samples", "max_concurrent_trials", *sections}
-        _refuse_unknown("tune", set(p), known)
-        for name, keys in sections.items():
-            _refuse_unknown(f"tune.{name}", set(p.get(name) or {}), keys)
-        search, scheduler = p.get("search") or {}, p.get("scheduler") or {}
-        objective, ray = p.get("objective") or {}, p.get("ray") or {}
-        resources = p.get("resources_per_trial") or {}
-        settings = cls(
-            space=dict(p.get("space") or {}),
-            num_samples=int(p.get("num_samples", cls.num_samples)),
-            max_concurrent_trials=int(p.get("max_concurrent_trials", cls.max_concurrent_trials)),
-            cpus_per_trial=float(resources.get("cpu", cls.cpus_per_trial)),
-            gpus_per_trial=float(resources.get("gpu", cls.gpus_per_trial)),
-            algorithm=str(search.get("algorithm", cls.algorithm)),
-            seed=int(search.get("seed", cls.seed)),
-            scheduler=str(scheduler.get("name", cls.scheduler)),
-            grace_period=int(scheduler.get("grace_period", cls.grace_period)),
-            reduction_factor=int(scheduler.get("reduction_factor", cls.reduction_factor)),
-            coverage=float(objective.get("coverage", cls.coverage)),
-            method=str(objective.get("method", cls.method)),
-            inner_folds=int(objective.get("inner_folds", cls.inner_folds)),
-            address=ray.get("address"),
-            num_cpus=ray.get("num_cpus"),
-            storage_path=ray.get("storage_path"),
-        )
-        for key, value, allowed in (
-            ("search.algorithm", settings.algorithm, ALGORITHMS),
-            ("scheduler.name", settings.scheduler, SCHEDULERS),
-        ):
-            if value not in allowed:
-                raise UserError(f"{WHERE}: tune.{key} must be one of {allowed}, got {value!r}")
-        if not settings.space:
-            raise UserError(f"{WHERE}: tune.space is empty: give at least one key to search")
-        if settings.method not in OBJECTIVE_METHODS:
+
+@section("tune.search", error=UserError)
+class SearchSettings:
+    """``tune.search``: the search library."""
+
+    algorithm: Annotated[
+        str, Field(description=f"{ALGORITHMS}: optuna (TPE), hyperopt (the paper's) or random")
+    ] = "optuna"
+    seed: Annotated[int, Field(description="the search's seed")] = 42
+
+    def __post_init__(self) -> None:
+        if self.algorithm not in ALGORITHMS:
+            raise UserError(
+                f"{WHERE}: tune.search.algorithm must be one of {ALGORITHMS}, "
+                f"got {self.algorithm!r}"
+            )
+
+
+@section("tune.scheduler", error=UserError)
+class SchedulerSettings:
+    """``tune.scheduler``: which trials stop early."""
+
+    name: Annotated[
+        str,
+        Field(description=f"{SCHEDULERS}: stop poor encoder trials early, or run every trial out"),
+    ] = "asha"
+    grace_period: Annotated[int, Field(description="epochs before ASHA may stop a trial")] = 1
+    reduction_factor: Annotated[int, Field(description="ASHA's reduction factor")] = 2
+
+    def __post_init__(self) -> None:
+        if self.name not in SCHEDULERS:
+            raise UserError(
+                f"{WHERE}: tune.scheduler.name must be one of {SCHEDULERS}, got {self.name!r}"
+            )
+
+
+@section("tune.objective", error=UserError)
+class ObjectiveSettings:
+    """``tune.objective``: the calibrated-area objective (spaces beyond train.*)."""
+
+    method: Annotated[str, Field(description=f"one of {OBJECTIVE_METHODS}")] = "raw_clusters"
+    coverage: Annotated[
+        float, Field(description="calibrated to this coverage (cross-conformal), final step")
+    ] = 0.9
+    inner_folds: Annotated[
+        int, Field(description="CV folds by track over the train + validation tracks")
+    ] = 3
+
+    def __post_init__(self) -> None:
+        if self.method not in OBJECTIVE_METHODS:
             raise UserError(
                 f"{WHERE}: tune.objective.method must be one of {OBJECTIVE_METHODS}, "
-                f"got {settings.method!r}"
+                f"got {self.method!r}"
             )
-        if not 0 < settings.coverage < 1:
+        if not 0 < self.coverage < 1:
             raise UserError(f"{WHERE}: tune.objective.coverage must lie in (0, 1)")
-        return settings
+
+
+@section("tune.ray", error=UserError)
+class RaySettings:
+    """``tune.ray``: where the trials run."""
+
+    address: Annotated[
+        str | None,
+        Field(description='null: a local Ray (or RAY_ADDRESS); "host:6379" / "auto": a cluster'),
+    ] = None
+    num_cpus: Annotated[int | None, Field(description="local Ray's cores (null: all)")] = None
+    storage_path: Annotated[
+        str | None,
+        Field(description="Ray Tune's trial folder (null: a temp folder, removed)"),
+    ] = None
+
+
+@section("tune", error=UserError)
+class TuneSettings:
+    """The ``tune:`` section (docs/scale.md)."""
+
+    space: Annotated[
+        dict[str, dict[str, Any]],
+        Field(
+            description="dotted parameter key: {uniform | loguniform | randint: [low, high]} or "
+            "{choice: [...]} (checked by check_space)"
+        ),
+    ] = field(default_factory=dict)
+    num_samples: Annotated[int, Field(description="trials")] = 8
+    max_concurrent_trials: Annotated[int, Field(description="trials at once")] = 2
+    resources_per_trial: TrialResources = field(default_factory=TrialResources)
+    search: SearchSettings = field(default_factory=SearchSettings)
+    # ``scheduler`` and ``objective`` name the groups in the YAML; as attributes they are the
+    # scheduler's name and the objective the space decides (the properties below).
+    scheduler_group: Annotated[SchedulerSettings, Field(alias="scheduler")] = field(
+        default_factory=SchedulerSettings
+    )
+    objective_group: Annotated[ObjectiveSettings, Field(alias="objective")] = field(
+        default_factory=ObjectiveSettings
+    )
+    ray: RaySettings = field(default_factory=RaySettings)
+
+    def __post_init__(self) -> None:
+        if not self.space:
+            raise UserError(f"{WHERE}: tune.space is empty: give at least one key to search")
 
     @property
     def objective(self) -> str:
@@ -129,11 +172,58 @@ class TuneSettings:
             "encoder_mse" if all(k.startswith("train.") for k in self.space) else "calibrated_area"
         )
 
+    @property
+    def scheduler(self) -> str:
+        return self.scheduler_group.name
 
-def _refuse_unknown(where: str, keys: set, known: set) -> None:
-    unknown = sorted(keys - known)
-    if unknown:
-        raise UserError(f"{WHERE}: unknown {where} key(s) {unknown}; known: {sorted(known)}")
+    # The groups' keys by their former flat names.
+    @property
+    def cpus_per_trial(self) -> float:
+        return self.resources_per_trial.cpu
+
+    @property
+    def gpus_per_trial(self) -> float:
+        return self.resources_per_trial.gpu
+
+    @property
+    def algorithm(self) -> str:
+        return self.search.algorithm
+
+    @property
+    def seed(self) -> int:
+        return self.search.seed
+
+    @property
+    def grace_period(self) -> int:
+        return self.scheduler_group.grace_period
+
+    @property
+    def reduction_factor(self) -> int:
+        return self.scheduler_group.reduction_factor
+
+    @property
+    def method(self) -> str:
+        return self.objective_group.method
+
+    @property
+    def coverage(self) -> float:
+        return self.objective_group.coverage
+
+    @property
+    def inner_folds(self) -> int:
+        return self.objective_group.inner_folds
+
+    @property
+    def address(self) -> str | None:
+        return self.ray.address
+
+    @property
+    def num_cpus(self) -> int | None:
+        return self.ray.num_cpus
+
+    @property
+    def storage_path(self) -> str | None:
+        return self.ray.storage_path
 
 
 # ---------------------------------------------------------------------------------- the space

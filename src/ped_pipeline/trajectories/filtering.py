@@ -2,10 +2,40 @@
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import numpy as np
 import pandas as pd
+from pydantic import Field
+
+from ped_pipeline.parameter_model import section
 
 STATIONARY_RULES = ("both", "either")
+
+
+@section("filter")
+class FilterSettings:
+    """The ``filter:`` parameters: which tracks are falsely detected pedestrians."""
+
+    stationary_rule: Annotated[
+        str,
+        Field(
+            description="both (paper text): drop a track whose vx and vy are all exactly 0; "
+            "either: whose vx or vy is (the reference code)"
+        ),
+    ] = "both"
+    max_speed_below: Annotated[
+        float | None,
+        Field(description="optional (m/s): also drop tracks whose speed never reaches this"),
+    ] = None
+
+    def __post_init__(self) -> None:
+        check_rule(self.stationary_rule)
+
+
+def check_rule(rule: str) -> None:
+    if rule not in STATIONARY_RULES:
+        raise ValueError(f"filter.stationary_rule={rule!r}: expected one of {STATIONARY_RULES}")
 
 
 def stationary_tracks(
@@ -17,8 +47,7 @@ def stationary_tracks(
     code): every vx or every vy is exactly 0. ``max_speed_below`` (optional): also drop tracks whose
     speed never reaches that value (m/s).
     """
-    if rule not in STATIONARY_RULES:
-        raise ValueError(f"filter.stationary_rule={rule!r}: expected one of {STATIONARY_RULES}")
+    check_rule(rule)
     moving = tracks[["vx", "vy"]].ne(0).groupby(tracks["track_id"], sort=False).any()
     drop = ~(moving["vx"] | moving["vy"]) if rule == "both" else ~(moving["vx"] & moving["vy"])
     if max_speed_below is not None:

@@ -5,13 +5,45 @@ from __future__ import annotations
 import fnmatch
 import zlib
 from collections.abc import Mapping, Sequence
+from dataclasses import field
+from typing import Annotated
 
 import numpy as np
 import pandas as pd
+from pydantic import Field
+
+from ped_pipeline.parameter_model import section
 
 from .ingest import base_track_ids
 
 SPLITS = ("train", "validation", "test")
+
+
+@section("split")
+class SplitSettings:
+    """The ``split:`` parameters: tracks to train, validation and test."""
+
+    fractions: Annotated[
+        dict[str, float], Field(description="of the tracks of each recording, per split")
+    ] = field(default_factory=lambda: {"train": 0.7, "validation": 0.2, "test": 0.1})
+    seed: Annotated[int, Field(description="the shuffle of each recording's pedestrians")] = 42
+    test_recordings: Annotated[
+        tuple[str, ...], Field(description="glob patterns of recordings held out whole for test")
+    ] = ()
+
+    def __post_init__(self) -> None:
+        check_fractions(self.fractions)
+
+
+def check_fractions(fractions: Mapping[str, float]) -> None:
+    """``split.fractions`` names every split once, with non-negative shares summing to 1."""
+    if set(fractions) != set(SPLITS):
+        raise ValueError(f"split.fractions must name exactly {SPLITS}, got {sorted(fractions)}")
+    shares = [float(fractions[s]) for s in SPLITS]
+    if min(shares) < 0 or not np.isclose(sum(shares), 1.0):
+        raise ValueError(
+            f"split.fractions must be non-negative and sum to 1, got {dict(fractions)}"
+        )
 
 
 def split_counts(n_tracks: int, fractions: Sequence[float]) -> np.ndarray:
@@ -42,13 +74,8 @@ def split_tracks(
     recording name), so a recording's split does not change when other recordings are added.
     Recordings matching a ``test_recordings`` glob go to test whole.
     """
-    if set(fractions) != set(SPLITS):
-        raise ValueError(f"split.fractions must name exactly {SPLITS}, got {sorted(fractions)}")
+    check_fractions(fractions)
     shares = [float(fractions[s]) for s in SPLITS]
-    if min(shares) < 0 or not np.isclose(sum(shares), 1.0):
-        raise ValueError(
-            f"split.fractions must be non-negative and sum to 1, got {dict(fractions)}"
-        )
     table = tracks.drop_duplicates("track_id")[["intersection", "recording", "track_id"]]
     table = table.sort_values("track_id").reset_index(drop=True)
     base = base_track_ids(table["track_id"])

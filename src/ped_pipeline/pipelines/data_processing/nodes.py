@@ -17,6 +17,8 @@ from ped_pipeline.trajectories import (
     split_report,
     split_tracks,
 )
+from ped_pipeline.trajectories.filtering import FilterSettings
+from ped_pipeline.trajectories.split import SplitSettings
 
 logger = logging.getLogger(__name__)
 
@@ -54,8 +56,9 @@ def ingest(
 
 def filter_tracks(ingested_tracks: pd.DataFrame, parameters: dict) -> tuple[pd.DataFrame, dict]:
     """Drop stationary tracks (``filter.stationary_rule``, optional ``max_speed_below``)."""
+    settings = FilterSettings.from_params(parameters)
     tracks, report = drop_stationary(
-        ingested_tracks, parameters["stationary_rule"], parameters["max_speed_below"]
+        ingested_tracks, settings.stationary_rule, settings.max_speed_below
     )
     logger.info(
         "filter (%s): dropped %d of %d tracks",
@@ -83,11 +86,12 @@ def make_chunks(tracks: pd.DataFrame, settings: ChunkingSettings) -> tuple[pd.Da
 
 def make_split(chunks: pd.DataFrame, parameters: dict) -> tuple[pd.DataFrame, dict]:
     """Assign every chunked track to train, validation or test (by track, stratified by recording)."""
+    settings = SplitSettings.from_params(parameters)
     track_split = split_tracks(
         chunks.drop_duplicates("track_id"),
-        parameters["fractions"],
-        parameters["seed"],
-        parameters["test_recordings"] or (),
+        settings.fractions,
+        settings.seed,
+        settings.test_recordings,
     )
     report = split_report(track_split, chunks)
     logger.info(

@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 
 from ped_pipeline.clustering import ground_truth_report
+from ped_pipeline.clustering.settings import DemoScoringSettings
 
 SPACES = ("raw", "transformer")
 SCORES = ("ari", "ari_random_mean", "purity", "purity_random_mean")
@@ -25,14 +26,15 @@ def score_clusters(
     Per column: ARI and purity on the non-noise history chunks beside their means over
     ``n_random`` seeded random relabellings; metrics ``<space>.<column>_<score>``.
     """
+    settings = DemoScoringSettings.from_params(parameters)
     history = cluster_labels[cluster_labels["in_history"]]
     report = {
         space: ground_truth_report(
             history["chunk_id"].to_numpy(),
             history[f"{space}_cluster"].to_numpy(),
             ground_truth,
-            list(parameters["ground_truth_columns"]),
-            n_random=int(parameters["n_random"]),
+            list(settings.ground_truth_columns),
+            n_random=settings.n_random,
             seed=seed,
         )
         for space in SPACES

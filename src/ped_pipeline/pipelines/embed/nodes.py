@@ -8,6 +8,7 @@ import time
 import pandas as pd
 
 from ped_pipeline.encoder import Normaliser, TrajectoryEncoder, embed_raw_chunks
+from ped_pipeline.encoder.embed import EmbedSettings
 from ped_pipeline.trajectories import chunk_tensor
 
 logger = logging.getLogger(__name__)
@@ -21,6 +22,7 @@ def embed_all_chunks(
     Eval mode, nothing masked, mean over the non-padded steps: the same model and chunks give the
     same table on every run.
     """
+    settings = EmbedSettings.from_params(parameters)
     ids, values, padding = chunk_tensor(chunks)
     if values.shape[1] != model.config.max_len:
         raise ValueError(
@@ -33,9 +35,9 @@ def embed_all_chunks(
         Normaliser.from_dict(normalisation),
         values,
         padding,
-        batch_size=int(parameters["batch_size"]),
-        device=parameters["device"],
-        num_threads=parameters["num_threads"],
+        batch_size=settings.batch_size,
+        device=settings.device,
+        num_threads=settings.num_threads,
     )
     logger.info("embedded %d chunks in %.2f s", len(ids), time.perf_counter() - started)
     table = pd.DataFrame(vectors, columns=[f"e{i}" for i in range(vectors.shape[1])])
