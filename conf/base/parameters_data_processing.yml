@@ -2,7 +2,7 @@
 raw_dir: ${runtime_params:raw_dir,${globals:raw_dir,${globals:data_root}/01_raw/demo}}
 raw_format: sind        # sind: folders holding Ped_smoothed_tracks.csv; xy: text files of frame, id, x, y
 frame_rate: 10.0        # frames per second of the files' frame numbers (xy: gives their time; SinD: must match the timestamps)
-dt: 0.1001              # s, SinD's sample period; xy tracks are resampled onto it
+dt: 0.1001              # s, SinD's sample period; xy tracks are resampled onto it; also reachability's dt
 strict: false           # true: stop at the first bad row or file instead of quarantining it
 
 # Intersection of each recording: its first folder below raw_dir unless an entry lists it under

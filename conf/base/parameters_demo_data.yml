@@ -5,6 +5,7 @@ demo:
   # raw_dir (data_processing) is this folder (otherwise the run stops before it starts).
   output_dir: ${globals:data_root}/01_raw/demo
   seed: 20240601
+  intersection: Demo          # the intersection's name (recordings Demo/demo_001 …)
   n_pedestrians: 220          # tracks in all; ~7.5 chunks of 50 steps each on average
   n_recordings: 4             # Demo/demo_001 … ; pedestrians are spread evenly over them
   recording_duration_s: 600.0

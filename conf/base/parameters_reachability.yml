@@ -34,4 +34,5 @@ reachability:
     input_set: deviation  # deviation | signed_max (paper code)
     input_definition: finite_difference   # finite_difference | measured (paper)
     frame: relative       # relative | absolute (paper)
-    dt: 0.1001
+    zp_reduction: null    # null: the exact Z_P; N: a Girard order of a sound outer approximation
+                          # dt: the top-level dt (parameters_data_processing.yml)

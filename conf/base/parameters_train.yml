@@ -39,9 +39,7 @@ train:
     method: standard        # standard: per-feature z-score fitted on train; none: raw units (paper)
     position_frame: absolute  # absolute | chunk_start (positions minus the chunk's row 0)
 
-  model:
-    n_features: 6           # x, y, vx, vy, ax, ay
-    max_len: 50             # chunk length
+  model:                    # inputs per step and length: the chunks' (x, y, vx, vy, ax, ay; chunking.chunk_length)
     d_model: 128
     n_heads: 8
     n_layers: 3

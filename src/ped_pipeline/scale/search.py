@@ -161,10 +161,6 @@ class TuneSettings:
     )
     ray: RaySettings = field(default_factory=RaySettings)
 
-    def __post_init__(self) -> None:
-        if not self.space:
-            raise UserError(f"{WHERE}: tune.space is empty: give at least one key to search")
-
     @property
     def objective(self) -> str:
         """``encoder_mse`` for a space of ``train.*`` keys only, else ``calibrated_area``."""
@@ -230,6 +226,8 @@ class TuneSettings:
 def check_space(space: Mapping[str, Mapping[str, Any]], base: Mapping[str, Any]) -> None:
     """Every key of the space names an existing parameter of ``base`` (``{section: params}``)
     and one distribution with valid arguments; a UserError naming the key otherwise."""
+    if not space:
+        raise UserError(f"{WHERE}: tune.space is empty: give at least one key to search")
     for key, spec in space.items():
         section, *path = key.split(".")
         node: Any = base.get(section) if section in SECTIONS else None

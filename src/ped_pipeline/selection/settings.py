@@ -4,6 +4,7 @@ stated here; an unknown key or a bad value is a one-line error naming it."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Annotated, Any
 
 from pydantic import Field, model_validator
@@ -268,6 +269,14 @@ class ReachabilitySettings:
     @property
     def physics_frame(self) -> str:
         return self.physics.frame
+
+
+def with_dt(reachability: Mapping[str, Any], dt: float) -> dict[str, Any]:
+    """The ``reachability`` parameters with ``options.dt`` = the data's sample period ``dt``
+    (stated once, the top-level ``dt``), unless they still set it (a deprecated alias)."""
+    options = dict(reachability.get("options") or {})
+    options.setdefault("dt", dt)
+    return {**reachability, "options": options}
 
 
 # Former names of the one section class (documented Python names).

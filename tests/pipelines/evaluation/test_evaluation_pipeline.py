@@ -24,6 +24,7 @@ from ped_pipeline.pipelines.evaluation.nodes import (
 )
 from ped_pipeline.pipelines.method_resources.nodes import assemble_method_resources
 from ped_pipeline.pipelines.tianjin_scenarios.nodes import run_tianjin_scenarios
+from ped_pipeline.trajectories import DT
 
 ROOT = Path(__file__).resolve().parents[3]
 REACH = yaml.safe_load((ROOT / "conf/base/parameters_reachability.yml").read_text())["reachability"]
@@ -88,6 +89,7 @@ def _resources(reachability: dict, *, instances=None, track_split=None, chunk_la
         {},
         {},
         EVAL,
+        DT,
     )
 
 

@@ -24,6 +24,7 @@ from ped_pipeline.reachability.zonotope import GAUGE_INSIDE_TOL
 from ped_pipeline.selection.engine import calibration_plan, plan_folds
 from ped_pipeline.selection.settings import SelectionSettings
 from ped_pipeline.trajectories import (
+    DT,
     base_track_ids,
     chunk_tracks,
     drop_stationary,
@@ -91,7 +92,7 @@ def _resources(params: dict):
     only read the settings need."""
     empty = pd.DataFrame()
     return assemble_method_resources(
-        *(empty,) * 4, *("unused",) * 4, params, {}, {}, EVALUATION["evaluation"]
+        *(empty,) * 4, *("unused",) * 4, params, {}, {}, EVALUATION["evaluation"], DT
     )
 
 
@@ -122,6 +123,7 @@ def _run_stage(**overrides) -> dict:
             "params:reachability": MemoryDataset(params),
             "params:reachability.steps": MemoryDataset(params["steps"]),
             "params:reachability.regions": MemoryDataset(params["regions"]),
+            "params:dt": MemoryDataset(DT),
             # Inputs of the cluster methods, which these methods never read.
             **{name: MemoryDataset("unused") for name in CLUSTER_METHOD_INPUTS},
             "params:evaluation": MemoryDataset(EVALUATION["evaluation"]),

@@ -8,7 +8,7 @@ import pandas as pd
 from ped_pipeline.clustering import ClusterIndex
 from ped_pipeline.evaluation.method_table import ClusterProducts, MethodResources
 from ped_pipeline.evaluation.settings import EvaluationSettings
-from ped_pipeline.selection.settings import ReachabilitySettings
+from ped_pipeline.selection.settings import ReachabilitySettings, with_dt
 
 
 def assemble_method_resources(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument per input)
@@ -24,12 +24,14 @@ def assemble_method_resources(  # noqa: PLR0913, PLR0917 (a Kedro node: one argu
     cluster: dict,
     train: dict,
     evaluation: dict,
+    dt: float,
 ) -> MethodResources:
-    """The ``reachability`` and ``evaluation`` settings (parsed here, once per run), the history
-    bank and the cluster products (docs/evaluation.md)."""
+    """The ``reachability`` and ``evaluation`` settings (parsed here, once per run; ``dt``, the
+    data's sample period, is reachability's ``options.dt``), the history bank and the cluster
+    products (docs/evaluation.md)."""
     evaluation_settings = EvaluationSettings.from_params(evaluation)
     return MethodResources(
-        settings=ReachabilitySettings.from_params(reachability),
+        settings=ReachabilitySettings.from_params(with_dt(reachability, dt)),
         evaluation=evaluation_settings,
         instances=reachability_instances,
         chunks=chunks,

@@ -29,7 +29,7 @@ def create_pipeline(**kwargs) -> Pipeline:
                 }
                 | {
                     name: f"params:{name}"
-                    for name in ("reachability", "cluster", "train", "evaluation")
+                    for name in ("reachability", "cluster", "train", "evaluation", "dt")
                 },
                 outputs=METHOD_RESOURCES,
                 name="assemble_method_resources_node",

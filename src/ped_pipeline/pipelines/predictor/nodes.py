@@ -13,6 +13,7 @@ from ped_pipeline.evaluation.method_table import MethodResources
 from ped_pipeline.predict import PredictInputError
 from ped_pipeline.predict.bundle import PredictorBundle, assemble_bundle
 from ped_pipeline.predict.predictor import Predictor
+from ped_pipeline.selection.settings import with_dt
 
 logger = logging.getLogger(__name__)
 
@@ -28,11 +29,13 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
     evaluation: dict,
     embed: dict,
     intersections: dict | None,
+    dt: float,
 ) -> PredictorBundle:
     """What inference needs from this run (``predict.bundle.assemble_bundle``), saved as the
-    predictor folder, with the parameters it was made with."""
+    predictor folder, with the parameters it was made with (reachability's ``options.dt``: the
+    data's ``dt``)."""
     parameters = {
-        "reachability": reachability,
+        "reachability": with_dt(reachability, dt),
         "cluster": cluster,
         "evaluation": evaluation,
         "embed": embed,

@@ -26,7 +26,14 @@ def create_pipeline(**kwargs) -> Pipeline:
                 }
                 | {
                     name: f"params:{name}"
-                    for name in ("reachability", "cluster", "evaluation", "embed", "intersections")
+                    for name in (
+                        "reachability",
+                        "cluster",
+                        "evaluation",
+                        "embed",
+                        "intersections",
+                        "dt",
+                    )
                 },
                 outputs=PREDICTOR,
                 name="assemble_predictor_node",

@@ -16,7 +16,7 @@ from ped_pipeline.scale.search import (
     search_data,
 )
 from ped_pipeline.selection.instances import build_instances
-from ped_pipeline.selection.settings import ReachabilityConfig
+from ped_pipeline.selection.settings import ReachabilityConfig, with_dt
 
 logger = logging.getLogger(__name__)
 
@@ -30,12 +30,15 @@ def tune_hyperparameters(  # noqa: PLR0917 (a Kedro node: one argument per input
     cluster: dict,
     reachability: dict,
     evaluation: dict,
+    dt: float,
 ) -> tuple[str, pd.DataFrame, dict]:
     """Ray Tune over ``tune.space`` on the train + validation tracks; each trial an MLflow run
     nested under this run's (logged from this process). Returns the best values as the YAML
     ``kedro run --config`` reads (``run: {params: ...}``), one row per trial, and the parent
-    run's metrics; the parent run also gets the best values as ``best.<key>`` parameters."""
+    run's metrics; the parent run also gets the best values as ``best.<key>`` parameters.
+    ``dt``: the data's sample period, reachability's ``options.dt``."""
     settings = TuneSettings.from_params(tune)
+    reachability = with_dt(reachability, dt)
     base = {
         "train": train,
         "cluster": cluster,

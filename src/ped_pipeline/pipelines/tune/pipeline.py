@@ -19,6 +19,7 @@ def create_pipeline(**kwargs) -> Pipeline:
                     "params:cluster",
                     "params:reachability",
                     "params:evaluation",
+                    "params:dt",
                 ],
                 outputs=["tune_best_params", "tune_trials", "tune_metrics"],
                 name="tune_hyperparameters_node",
