@@ -124,9 +124,10 @@ class DemoConfig:
     noise: Noise = field(default_factory=Noise)
     smoothing: Smoothing = field(default_factory=Smoothing)
 
-    _every_behaviour = model_validator(mode="before")(
-        classmethod(lambda cls, data: keyword_inputs(data, _every_behaviour))
-    )
+    @model_validator(mode="before")
+    @classmethod
+    def _fill_behaviour_mix(cls, data: Any) -> Any:
+        return keyword_inputs(data, _every_behaviour)
 
     def __post_init__(self) -> None:
         if self.n_pedestrians < 1 or self.n_recordings < 1:

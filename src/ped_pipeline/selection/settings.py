@@ -5,6 +5,7 @@ stated here; an unknown key or a bad value is a one-line error naming it."""
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import asdict
 from typing import Annotated, Any
 
 from pydantic import Field, model_validator
@@ -65,9 +66,10 @@ class LabelingSettings:
         float, Field(description="rad, a chunk's heading within this of the pedestrian's")
     ] = HEADING_TOLERANCE
 
-    _nulls_are_defaults = model_validator(mode="before")(
-        classmethod(lambda cls, d: without_nulls(d))
-    )
+    @model_validator(mode="before")
+    @classmethod
+    def _nulls_are_defaults(cls, data: Any) -> Any:
+        return without_nulls(data)
 
 
 @section("reachability.physics")
@@ -86,9 +88,10 @@ class PhysicsSettings:
         Field(description=f"{PHYSICS_FRAMES}: the acceleration box on the world axes or turned"),
     ] = "axis"
 
-    _nulls_are_defaults = model_validator(mode="before")(
-        classmethod(lambda cls, d: without_nulls(d))
-    )
+    @model_validator(mode="before")
+    @classmethod
+    def _nulls_are_defaults(cls, data: Any) -> Any:
+        return without_nulls(data)
 
     def __post_init__(self) -> None:
         if not (self.a_max == "auto" or (isinstance(self.a_max, int | float) and self.a_max >= 0)):
@@ -123,17 +126,12 @@ FLAT_NAMES = {
 
 
 def _nest_flat_names(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The engine's former flat keywords (``a_max=...``) moved into their groups (``physics``)."""
     for flat, (group, key) in FLAT_NAMES.items():
         if flat in kwargs:
-            nested = kwargs.get(group)
-            nested = (
-                {}
-                if nested is None
-                else dict(vars(nested))
-                if not isinstance(nested, dict)
-                else dict(nested)
-            )
-            kwargs[group] = {**nested, key: kwargs.pop(flat)}
+            given = kwargs.get(group) or {}
+            given = given if isinstance(given, Mapping) else asdict(given)
+            kwargs[group] = {**given, key: kwargs.pop(flat)}
     return kwargs
 
 
@@ -195,9 +193,10 @@ class ReachabilitySettings:
         Field(description="ped_pipeline.reachability.ReachabilityOptions (docs/method.md §4)"),
     ] = Field(default_factory=ReachabilityOptions)
 
-    _flat_names = model_validator(mode="before")(
-        classmethod(lambda cls, data: keyword_inputs(data, _nest_flat_names))
-    )
+    @model_validator(mode="before")
+    @classmethod
+    def _flat_names(cls, data: Any) -> Any:
+        return keyword_inputs(data, _nest_flat_names)
 
     def __post_init__(self) -> None:
         self.validate()
