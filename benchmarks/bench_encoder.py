@@ -27,7 +27,7 @@ import numpy as np
 import torch
 import yaml
 
-from ped_pipeline.encoder import EncoderConfig, TrainConfig, embed_raw_chunks, fit_encoder
+from ped_pipeline.encoder import EncoderConfig, TrainSettings, embed_raw_chunks, fit_encoder
 from ped_pipeline.trajectories import chunk_tensor, chunk_tracks, drop_stationary, ingest_recordings
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -74,8 +74,8 @@ def main(argv: list[str] | None = None) -> dict:
         paper = yaml.safe_load((ROOT / "conf" / "paper" / "parameters_train.yml").read_text())
         for key, value in paper["train"].items():
             params[key] = {**params[key], **value} if isinstance(value, dict) else value
-    model_config = EncoderConfig.from_dict(params["model"])
-    config = TrainConfig.from_dict(
+    model_config = EncoderConfig.from_params(params["model"])
+    config = TrainSettings.from_params(
         {
             **params,
             "max_epochs": args.epochs,

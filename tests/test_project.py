@@ -60,7 +60,9 @@ def test_default_is_the_stages_and_demo_adds_the_demo_pipelines(catalog_config):
     assert not demo_inputs & pipelines["__default__"].all_inputs()
     assert demo_inputs <= pipelines["demo"].all_inputs()
     for name in PIPELINES - {"demo"}:  # one namespace per pipeline; dataset names unprefixed
-        assert {node.namespace for node in pipelines[name].nodes} == {name}
+        # (and the one node that assembles method_resources, shared by the stages that read it)
+        namespaces = {node.namespace for node in pipelines[name].nodes} - {"method_resources"}
+        assert namespaces == {name}
         assert not any("." in d for d in pipelines[name].datasets() if not d.startswith("params:"))
 
 

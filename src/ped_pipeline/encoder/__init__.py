@@ -12,6 +12,7 @@ from ped_pipeline.encoder.fit import FittedEncoder, fit_encoder
 from ped_pipeline.encoder.model import (
     SIZE_FIELDS,
     EncoderConfig,
+    EncoderSettings,
     MaskedBatchNorm1d,
     TrajectoryEncoder,
 )
@@ -21,6 +22,7 @@ from ped_pipeline.encoder.train import TrainConfig, TrainResult, TrainSettings, 
 __all__ = [
     "SIZE_FIELDS",
     "EncoderConfig",
+    "EncoderSettings",
     "FittedEncoder",
     "MaskedBatchNorm1d",
     "Normaliser",

@@ -32,7 +32,7 @@ SIZE_FIELDS = ("n_features", "max_len", "d_model", "n_heads", "n_layers", "d_ff"
 
 
 @section("train.model", frozen=False)
-class EncoderConfig:
+class EncoderSettings:
     """``train.model``: every size of the model; the model is built from this and nothing else.
     ``n_features`` and ``max_len`` are the data's (the chunks' features and
     ``chunking.chunk_length``): the encoder's fit sets them."""
@@ -72,6 +72,9 @@ class EncoderConfig:
     def n_inputs(self) -> int:
         """Input channels: the features, plus one mask indicator per feature when enabled."""
         return self.n_features * (2 if self.mask_channel else 1)
+
+
+EncoderConfig = EncoderSettings  # the former name (documented)
 
 
 def as_padding(mask: Tensor) -> Tensor:

@@ -22,9 +22,9 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import torch
 
-from ped_pipeline.encoder.model import EncoderConfig, TrajectoryEncoder
+from ped_pipeline.encoder.model import EncoderConfig, EncoderSettings, TrajectoryEncoder
 from ped_pipeline.encoder.normalisation import NormalisationSettings
-from ped_pipeline.masking import MaskingConfig, noise_mask
+from ped_pipeline.masking import MaskingConfig, MaskingSettings, noise_mask
 from ped_pipeline.parameter_model import section
 from ped_pipeline.progress import progress
 
@@ -85,9 +85,9 @@ class TrainSettings(TrainConfig):
     """The whole ``train:`` section: the optimisation settings with the ``masking``,
     ``normalisation`` and ``model`` groups."""
 
-    masking: MaskingConfig = field(default_factory=MaskingConfig)
+    masking: MaskingSettings = field(default_factory=MaskingSettings)
     normalisation: NormalisationSettings = field(default_factory=NormalisationSettings)
-    model: EncoderConfig = field(default_factory=EncoderConfig)
+    model: EncoderSettings = field(default_factory=EncoderSettings)
 
 
 @dataclass

@@ -27,7 +27,7 @@ MODES = ("concurrent", "separate")
 
 
 @section("train.masking")
-class MaskingConfig:
+class MaskingSettings:
     """``train.masking``: every masking setting; defaults are the paper's (docs/method.md §3).
     The keys' meanings: conf/base/parameters_train.yml and this module's docstring."""
 
@@ -61,6 +61,9 @@ class MaskingConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+MaskingConfig = MaskingSettings  # the former name (documented)
 
 
 def bernoulli_mask(shape: tuple[int, ...], ratio: float, rng: np.random.Generator) -> np.ndarray:
