@@ -55,7 +55,11 @@ def test_default_is_the_stages_and_demo_adds_the_demo_pipelines(catalog_config):
     demo_only = _names(pipelines["demo_data"]) | _names(pipelines["demo_scoring"])
     assert _names(pipelines["demo"]) == _names(pipelines["__default__"]) | demo_only
     # the Tianjin scenarios only where named (data with the scenario tracks: --env=sind)
-    assert not _names(pipelines["tianjin_scenarios"]) & _names(pipelines["demo"])
+    # (their own nodes: the method_resources node they share with the stages is in every run)
+    scenarios = {
+        n.name for n in pipelines["tianjin_scenarios"].nodes if n.namespace != "method_resources"
+    }
+    assert not scenarios & _names(pipelines["demo"])
     demo_inputs = {"demo_regions", "demo_ground_truth_chunks"}
     assert not demo_inputs & pipelines["__default__"].all_inputs()
     assert demo_inputs <= pipelines["demo"].all_inputs()

@@ -173,6 +173,9 @@ reachability_instances:
 method_resources:
   type: kedro.io.MemoryDataset
   copy_mode: assign
+  metadata:
+    kedro-viz:
+      layer: model_output
 
 reachable_sets:
   type: ped_pipeline.datasets.atomic.ParquetDataset
