@@ -17,8 +17,7 @@ def test_a_bad_value_is_refused_before_any_run_with_one_line(tmp_path: Path):
     assert result.returncode == 1
     line = result.stderr.strip().splitlines()[-1]
     assert line == (
-        "Error: reachability.v0 must be one of ('measured', 'causal'), got 'smoothed' "
-        "(in --params)"
+        "Error: reachability.v0 must be one of ('measured', 'causal'), got 'smoothed' (in --params)"
     )
     assert "Traceback" not in result.stdout + result.stderr
     assert runs(MlflowClient(uri)) == []

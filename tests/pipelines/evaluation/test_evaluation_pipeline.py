@@ -138,7 +138,9 @@ def test_inclusion_vs_area_adds_only_runs_of_the_same_instances(tmp_path: Path):
 def test_unknown_evaluation_keys_are_errors_naming_them():
     with pytest.raises(ValueError, match="unknown parameter evaluation.figures.compare"):
         EvaluationSettings.from_params({**EVAL, "figures": {"compare": []}})
-    with pytest.raises(ValueError, match="unknown parameter evaluation.tabel_i: did you mean evaluation.table_i"):
+    with pytest.raises(
+        ValueError, match="unknown parameter evaluation.tabel_i: did you mean evaluation.table_i"
+    ):
         EvaluationSettings.from_params({**EVAL, "tabel_i": {}})
     settings = EvaluationSettings.from_params(EVAL)
     assert settings.figures.times == (1.0, 2.0, 3.0, 4.8) and not settings.retrain_encoder
