@@ -57,16 +57,17 @@ def test_default_is_the_stages_and_demo_adds_the_demo_pipelines(catalog_config):
     # the Tianjin scenarios only where named (data with the scenario tracks: --env=sind)
     # (their own nodes: the method_resources node they share with the stages is in every run)
     scenarios = {
-        n.name for n in pipelines["tianjin_scenarios"].nodes if n.namespace != "method_resources"
+        n.name for n in pipelines["tianjin_scenarios"].nodes if n.namespace != "reachability"
     }
     assert not scenarios & _names(pipelines["demo"])
     demo_inputs = {"demo_regions", "demo_ground_truth_chunks"}
     assert not demo_inputs & pipelines["__default__"].all_inputs()
     assert demo_inputs <= pipelines["demo"].all_inputs()
     for name in PIPELINES - {"demo"}:  # one namespace per pipeline; dataset names unprefixed
-        # (and the one node that assembles method_resources, shared by the stages that read it)
-        namespaces = {node.namespace for node in pipelines[name].nodes} - {"method_resources"}
-        assert namespaces == {name}
+        # (and reachability's node that assembles method_resources, in the stages that read it)
+        namespaces = {node.namespace for node in pipelines[name].nodes}
+        resources = {n.namespace for n in pipelines[name].nodes if "method_resources" in n.outputs}
+        assert namespaces - resources == {name} and resources <= {"reachability"}
         assert not any("." in d for d in pipelines[name].datasets() if not d.startswith("params:"))
 
 

@@ -90,8 +90,7 @@ def test_kedro_viz_shows_stages_layers_and_every_dataset(project_copy, run_kedro
             "reporting",
         ]
     main = json.loads((api / "main").read_text())
-    # the stages, and the node that assembles method_resources for the ones that read it
-    assert set(main["modular_pipelines"]) == {"__root__", *SIND_STAGES, "method_resources"}
+    assert set(main["modular_pipelines"]) == {"__root__", *SIND_STAGES}
     data_nodes = {n["name"]: n["id"] for n in main["nodes"] if n["type"] == "data"}
     panels = {name: json.loads((api / "nodes" / i).read_text()) for name, i in data_nodes.items()}
     assert panels["chunks"]["preview_type"] == "TablePreview"

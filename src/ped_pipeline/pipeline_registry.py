@@ -57,15 +57,20 @@ ON_REQUEST: dict[str, Callable[..., Pipeline]] = {
 }
 
 
-# Pipelines whose nodes read ``method_resources``: each gets its node, so each still runs alone
-# (the one node, equal in every copy, appears once in a sum of them).
+# Pipelines whose nodes read ``method_resources``: each gets its node, so each still runs alone.
+# The node is the reachability stage's (its namespace), equal in every copy: a sum of these
+# pipelines holds it once, and the reachability namespace stays one box in kedro viz.
 READ_METHOD_RESOURCES = ("reachability", "evaluation", "predictor", "tianjin_scenarios")
 
 
+def _in_namespace(pipeline: Pipeline, name: str) -> Pipeline:
+    return Pipeline(pipeline, namespace=name, prefix_datasets_with_namespace=False)
+
+
 def _namespaced(pipeline: Pipeline, name: str) -> Pipeline:
-    namespaced = Pipeline(pipeline, namespace=name, prefix_datasets_with_namespace=False)
+    namespaced = _in_namespace(pipeline, name)
     if name in READ_METHOD_RESOURCES:
-        namespaced += _namespaced(method_resources.create_pipeline(), "method_resources")
+        namespaced += _in_namespace(method_resources.create_pipeline(), "reachability")
     return namespaced
 
 

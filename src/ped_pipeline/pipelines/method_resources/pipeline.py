@@ -1,6 +1,7 @@
 """method_resources: reachability_instances, the history bank and the cluster products →
-``method_resources`` (memory only). The registry adds it to every pipeline whose nodes read it
-(reachability, evaluation, tianjin_scenarios, predictor), so each still runs alone."""
+``method_resources`` (memory only). The registry adds it, in the reachability namespace, to every
+pipeline whose nodes read it (reachability, evaluation, tianjin_scenarios, predictor), so each
+still runs alone."""
 
 from kedro.pipeline import Node, Pipeline
 
