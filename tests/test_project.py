@@ -67,7 +67,7 @@ def test_default_is_the_stages_and_demo_adds_the_demo_pipelines(catalog_config):
         # (and reachability's node that assembles method_resources, in the stages that read it)
         namespaces = {node.namespace for node in pipelines[name].nodes}
         resources = {n.namespace for n in pipelines[name].nodes if "method_resources" in n.outputs}
-        assert namespaces - resources == {name} and resources <= {"reachability"}
+        assert namespaces == {name} | resources and resources <= {"reachability"}
         assert not any("." in d for d in pipelines[name].datasets() if not d.startswith("params:"))
 
 
