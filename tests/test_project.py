@@ -55,12 +55,19 @@ def test_default_is_the_stages_and_demo_adds_the_demo_pipelines(catalog_config):
     demo_only = _names(pipelines["demo_data"]) | _names(pipelines["demo_scoring"])
     assert _names(pipelines["demo"]) == _names(pipelines["__default__"]) | demo_only
     # the Tianjin scenarios only where named (data with the scenario tracks: --env=sind)
-    assert not _names(pipelines["tianjin_scenarios"]) & _names(pipelines["demo"])
+    # (their own nodes: the method_resources node they share with the stages is in every run)
+    scenarios = {
+        n.name for n in pipelines["tianjin_scenarios"].nodes if n.namespace != "reachability"
+    }
+    assert not scenarios & _names(pipelines["demo"])
     demo_inputs = {"demo_regions", "demo_ground_truth_chunks"}
     assert not demo_inputs & pipelines["__default__"].all_inputs()
     assert demo_inputs <= pipelines["demo"].all_inputs()
     for name in PIPELINES - {"demo"}:  # one namespace per pipeline; dataset names unprefixed
-        assert {node.namespace for node in pipelines[name].nodes} == {name}
+        # (and reachability's node that assembles method_resources, in the stages that read it)
+        namespaces = {node.namespace for node in pipelines[name].nodes}
+        resources = {n.namespace for n in pipelines[name].nodes if "method_resources" in n.outputs}
+        assert namespaces == {name} | resources and resources <= {"reachability"}
         assert not any("." in d for d in pipelines[name].datasets() if not d.startswith("params:"))
 
 

@@ -12,19 +12,22 @@ from ped_pipeline.encoder.fit import FittedEncoder, fit_encoder
 from ped_pipeline.encoder.model import (
     SIZE_FIELDS,
     EncoderConfig,
+    EncoderSettings,
     MaskedBatchNorm1d,
     TrajectoryEncoder,
 )
 from ped_pipeline.encoder.normalisation import Normaliser, fit_normaliser
-from ped_pipeline.encoder.train import TrainConfig, TrainResult, train_encoder
+from ped_pipeline.encoder.train import TrainConfig, TrainResult, TrainSettings, train_encoder
 
 __all__ = [
     "SIZE_FIELDS",
     "EncoderConfig",
+    "EncoderSettings",
     "FittedEncoder",
     "MaskedBatchNorm1d",
     "Normaliser",
     "TrainConfig",
+    "TrainSettings",
     "TrainResult",
     "TrajectoryEncoder",
     "chunk_mean_fill",

@@ -16,17 +16,20 @@ The hardening schedule makes the task harder as training goes on: every ``harden
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 
 import numpy as np
+
+from ped_pipeline.parameter_model import section
 
 DISTRIBUTIONS = ("bernoulli", "geometric")
 MODES = ("concurrent", "separate")
 
 
-@dataclass(frozen=True)
-class MaskingConfig:
-    """Every masking setting; defaults are the paper's (docs/method.md §3)."""
+@section("train.masking")
+class MaskingSettings:
+    """``train.masking``: every masking setting; defaults are the paper's (docs/method.md §3).
+    The keys' meanings: conf/base/parameters_train.yml and this module's docstring."""
 
     distribution: str = "bernoulli"
     mode: str = "concurrent"
@@ -58,6 +61,9 @@ class MaskingConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+MaskingConfig = MaskingSettings  # the former name (documented)
 
 
 def bernoulli_mask(shape: tuple[int, ...], ratio: float, rng: np.random.Generator) -> np.ndarray:

@@ -17,15 +17,8 @@ def create_pipeline(**kwargs) -> Pipeline:
                 inputs={
                     name: name
                     for name in (
-                        "chunks",
-                        "track_split",
-                        "chunk_labels",
-                        "reachability_instances",
+                        "method_resources",
                         "intersection_regions",
-                        "embeddings",
-                        "raw_feature_standardiser",
-                        "raw_cluster_index",
-                        "transformer_cluster_index",
                         "encoder_model",
                         "encoder_normalisation",
                         "calibration",
@@ -33,7 +26,14 @@ def create_pipeline(**kwargs) -> Pipeline:
                 }
                 | {
                     name: f"params:{name}"
-                    for name in ("reachability", "cluster", "evaluation", "embed", "intersections")
+                    for name in (
+                        "reachability",
+                        "cluster",
+                        "evaluation",
+                        "embed",
+                        "intersections",
+                        "dt",
+                    )
                 },
                 outputs=PREDICTOR,
                 name="assemble_predictor_node",
