@@ -80,13 +80,13 @@ def test_runs_end_with_a_summary_log_quietly_and_record_comparable_mlflow_runs(
     assert finished.search(log)
     assert done.stderr.count("\r") == 0
 
-    # a run that fails while it runs (a missing input stops a run before it opens: test_stages)
-    failed = _run(
-        project_copy, env, "--pipelines=data_processing", "--params=chunking.min_chunk_length=99"
-    )
+    # a run that fails while it runs (a missing input or a bad parameter value stops a run before
+    # it opens: test_stages, test_parameter_values; a frame rate the files contradict is found
+    # only when they are read)
+    failed = _run(project_copy, env, "--pipelines=data_processing", "--params=frame_rate=5")
     assert failed.returncode != 0
     assert "run failed" in failed.stdout
-    assert "chunking.min_chunk_length=99 is above chunking.chunk_length=50" in failed.stdout
+    assert "frame_rate=5 but its frame ids and timestamps give" in failed.stdout
 
     client = MlflowClient(store)
     experiment = client.get_experiment_by_name("ped_pipeline_demo")
@@ -100,7 +100,7 @@ def test_runs_end_with_a_summary_log_quietly_and_record_comparable_mlflow_runs(
         "demo_data",
     ]
     assert overrides == SMALL_DEMO.split(",")
-    assert second.info.run_name == "local · data_processing · chunking.min_chunk_length=99"
+    assert second.info.run_name == "local · data_processing · frame_rate=5"
     assert sorted(first.data.tags[PIPELINES_TAG].split(",")) == ["data_processing", "demo_data"]
     assert second.data.tags[PIPELINES_TAG] == "data_processing" and second.info.status == "FAILED"
     # the complete parameter set in both: compare shows only what differs
@@ -110,5 +110,5 @@ def test_runs_end_with_a_summary_log_quietly_and_record_comparable_mlflow_runs(
         "demo.n_pedestrians",
         "demo.n_recordings",
         "demo.recording_duration_s",
-        "chunking.min_chunk_length",
+        "frame_rate",
     }

@@ -61,13 +61,15 @@ def test_a_bad_parameter_ends_with_one_line_and_the_traceback_in_the_log_file(pr
         uri,
         "run",
         "--pipelines=data_processing",
-        f"--params=raw_dir={SIND},chunking.min_chunk_length=100",
+        # found only while the run reads the files (a bad key or value is refused before any
+        # run: tests/hooks/test_parameter_values.py)
+        f"--params=raw_dir={SIND},frame_rate=5",
     )
     assert result.returncode == 1
     output = result.stdout + result.stderr
     assert "Traceback" not in output
     line = result.stderr.strip().splitlines()[-1]
-    assert line.startswith("Error: ") and "min_chunk_length" in line and "chunk_length" in line
+    assert line.startswith("Error: ") and "frame_rate=5 but its frame ids and timestamps" in line
     log = (path / "info.log").read_text()
     assert "Traceback (most recent call last)" in log
     [run] = runs(MlflowClient(uri))
