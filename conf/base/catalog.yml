@@ -557,6 +557,17 @@ predictor:  # what inference needs, one folder (docs/predict.md): the one artifa
     kedro-viz:
       layer: model_output
 
+default_method_table:  # the default method's choice (docs/predict.md): calibrated mean area per method, inner CV
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: ped_pipeline.datasets.atomic.CSVDataset
+    filepath: ${globals:data_root}/08_reporting/default_method.csv
+    save_args:
+      index: false
+  metadata:
+    kedro-viz:
+      layer: reporting
+
 # ---------------------------------------------------------------- tune (kedro run --pipelines=tune; docs/scale.md)
 tune_best_params:  # run: {params: ...}: kedro run --config data/08_reporting/tune_best_params.yml
   type: kedro_mlflow.io.artifacts.MlflowArtifactDataset

@@ -17,6 +17,10 @@ folder) and what :meth:`Predictor.from_folder` reads::
       history_embeddings.parquet    their embeddings (optional)
       regions.json                  the intersections' regions
       calibration.parquet           the λ table (optional: without it, answers are uncalibrated)
+      default_method.json           the run's default method: the smallest calibrated mean area at
+                                    predict.level on its train + validation tracks, and the table
+                                    it was chosen from (optional: older folders have none, and
+                                    answer with transformer_clusters, flagged)
 """
 
 from __future__ import annotations
@@ -48,8 +52,10 @@ class PredictorBundle:
     """The products and parameters of a run that inference needs (see the module docstring).
 
     ``parameters``: ``{"reachability": ..., "cluster": ..., "evaluation": ..., "embed": ...,
-    "intersections": [...]}`` as the run had them; ``a_max``: the physics bound's acceleration as
-    the run resolved it (``auto`` calibrated on the validation tracks).
+    "predict": ..., "intersections": [...]}`` as the run had them; ``a_max``: the physics bound's
+    acceleration as the run resolved it (``auto`` calibrated on the validation tracks);
+    ``default_method``: ``{"method": name, "level": q, "table": [rows]}`` (the run's choice,
+    ``predict.default_method.default_method_choice``), or None.
     """
 
     parameters: dict[str, Any]
@@ -63,6 +69,7 @@ class PredictorBundle:
     transformer_index: ClusterIndex | None = None
     history_embeddings: pd.DataFrame | None = None
     calibration: pd.DataFrame | None = None
+    default_method: dict[str, Any] | None = None
 
 
 def write_bundle(bundle: PredictorBundle, folder: str | Path) -> Path:
@@ -89,6 +96,10 @@ def write_bundle(bundle: PredictorBundle, folder: str | Path) -> Path:
         bundle.history_embeddings.to_parquet(root / "history_embeddings.parquet", index=False)
     if bundle.calibration is not None:
         bundle.calibration.to_parquet(root / "calibration.parquet", index=False)
+    if bundle.default_method is not None:
+        (root / "default_method.json").write_text(
+            json.dumps(bundle.default_method, indent=1, default=_plain)
+        )
     files = {p.name: file_sha256(p) for p in sorted(root.iterdir()) if p.name != MANIFEST}
     (root / MANIFEST).write_text(
         json.dumps({"format_version": FORMAT_VERSION, "files": files}, indent=1)
@@ -129,7 +140,13 @@ def read_bundle(folder: str | Path) -> PredictorBundle:
         transformer_index=optional("transformer_index.ann", read_index),
         history_embeddings=optional("history_embeddings.parquet", pd.read_parquet),
         calibration=optional("calibration.parquet", pd.read_parquet),
+        default_method=optional("default_method.json", lambda p: json.loads(p.read_text())),
     )
+
+
+def _plain(value: Any) -> Any:
+    """numpy scalars as Python numbers (the choice table's cells)."""
+    return value.item() if hasattr(value, "item") else str(value)
 
 
 def assemble_bundle(  # noqa: PLR0913 (one argument per product of the run)
@@ -147,13 +164,15 @@ def assemble_bundle(  # noqa: PLR0913 (one argument per product of the run)
     encoder: TrajectoryEncoder | None = None,
     normalisation: dict | None = None,
     calibration: pd.DataFrame | None = None,
+    default_method: dict[str, Any] | None = None,
 ) -> PredictorBundle:
     """The bundle of a run: the history of its evaluation without cross-validation (train +
     validation tracks, ``engine.plan_folds``), labelled; the physics a_max resolved as the
     evaluation resolves it (``auto``: on the validation tracks); the products as they are.
     ``calibration``: the run's λ table; its ``fold: all`` rows (from every out-of-fold gauge of a
     cross-validation) or, without CV, its ``fold: validation`` rows (split conformal on the
-    validation tracks) are kept; an empty table leaves the bundle uncalibrated."""
+    validation tracks) are kept; an empty table leaves the bundle uncalibrated.
+    ``default_method``: the run's choice (``predict.default_method``), kept as it is."""
     from ped_pipeline.selection.engine import plan_folds, resolve_a_max
     from ped_pipeline.selection.settings import ReachabilityConfig
 
@@ -181,4 +200,5 @@ def assemble_bundle(  # noqa: PLR0913 (one argument per product of the run)
         transformer_index=transformer_index,
         history_embeddings=None if embeddings is None else embeddings.reset_index(drop=True),
         calibration=calibration,
+        default_method=default_method,
     )

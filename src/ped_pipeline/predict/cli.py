@@ -47,6 +47,26 @@ def load_predictor(model: str):
         ) from error
 
 
+def answer_notes(predictor, predictions, *, methods: bool) -> list[str]:
+    """What a user should know about the answers besides the sets: raw sets for lack of a λ
+    table, a default method the folder does not record, intersections new to the run."""
+    notes = []
+    if not predictor.calibrated:
+        notes.append("this run has no calibration table: the sets are uncalibrated")
+    if not methods and not predictor.default_recorded:
+        notes.append(
+            f"the model records no default method (written by an older version): answered with "
+            f"{predictor.default_method}"
+        )
+    new = sorted({p.intersection for p in predictions if p.new_intersection})
+    if new:
+        notes.append(
+            f"intersection {', '.join(new)} is new to this run: methods needing its history "
+            "fell back (status), relative-frame methods and the box predict"
+        )
+    return notes
+
+
 @click.command(name="predict", context_settings={"help_option_names": ["-h", "--help"]})
 @click.option(
     "--model",
@@ -69,15 +89,20 @@ def load_predictor(model: str):
     "--method",
     "methods",
     multiple=True,
-    help="Selection method (repeatable; default transformer_clusters).",
+    help="Selection method (repeatable; default: the run's default method, the smallest "
+    "calibrated one on its train + validation tracks).",
 )
 @click.option(
-    "--level", type=float, default=None, help="Coverage level of the run's calibration, e.g. 0.99."
+    "--level",
+    default=None,
+    help="Coverage level of the run's calibration, e.g. 0.99 (default: the run's predict.level), "
+    "or none for the raw, uncalibrated sets.",
 )
 @click.option(
     "--intersection",
     default=None,
-    help="The tracks' intersection (default: inferred from their position).",
+    help="The tracks' intersection (default: inferred from their position); any name: one the "
+    "run has no history of is served (methods needing its history fall back).",
 )
 @click.option(
     "--format",
@@ -117,7 +142,7 @@ def predict_command(  # noqa: PLR0913, PLR0917 (one argument per option)
     tracks: Path,
     track_id: str | None,
     methods: tuple[str, ...],
-    level: float | None,
+    level: str | None,
     intersection: str | None,
     raw_format: str | None,
     frame_rate: float,
@@ -154,6 +179,8 @@ def predict_command(  # noqa: PLR0913, PLR0917 (one argument per option)
 
             plot.parent.mkdir(parents=True, exist_ok=True)
             prediction_figure(observed, predictions, predictor.regions).savefig(plot, dpi=110)
+        for note in answer_notes(predictor, predictions, methods=bool(methods)):
+            click.echo(f"Note: {note}", err=True)
         calibration = predictions[0].calibration if predictions else ""
         click.echo(
             f"{len(observed)} pedestrian(s) × {len(predictions) // max(1, len(observed))} method(s), "

@@ -29,8 +29,8 @@ def sets_geojson(predictions: Iterable[MethodPrediction]) -> dict[str, Any]:
     """The FeatureCollection of every set of ``predictions``.
 
     Properties of each feature: ``pedestrian``, ``method``, ``step`` (k = 1 … 48), ``t`` (s after
-    the last observed sample), ``level`` (null: uncalibrated), ``area`` (m²), plus ``status`` and
-    ``calibration``.
+    the last observed sample), ``level`` (null: uncalibrated), ``area`` (m²), plus ``status``,
+    ``calibration``, ``fold`` (of the λ table) and ``new_intersection``.
     """
     features = [
         {
@@ -45,6 +45,8 @@ def sets_geojson(predictions: Iterable[MethodPrediction]) -> dict[str, Any]:
                 "area": s.area,
                 "status": p.status,
                 "calibration": p.calibration,
+                "fold": p.fold,
+                "new_intersection": p.new_intersection,
             },
         }
         for p in predictions

@@ -4,9 +4,11 @@
 method table built from the run's products exactly as the evaluation builds it
 (``selection.clusters.cluster_resources`` → ``selection.methods.methods``), prepared once for
 that history (``engine.prepare_fold``), the encoder for the transformer query, the regions, the
-physics bound's a_max and the λ table. :meth:`Predictor.predict` runs, per pedestrian and method,
-the evaluation's own path: the method's selector, the fallback chain (``selection.fallback``)
-and ``reachability.reachable_sets`` (``engine.deliver``), then scales R_k by λ_k when asked.
+physics bound's a_max, the λ table, the run's level (``predict.level``) and its default method
+(the smallest calibrated mean area on its train + validation tracks, ``default_method.json``).
+:meth:`Predictor.predict` runs, per pedestrian and method, the evaluation's own path: the
+method's selector, the fallback chain (``selection.fallback``) and
+``reachability.reachable_sets`` (``engine.deliver``), then scales R_k by λ_k of the level.
 """
 
 from __future__ import annotations
@@ -48,11 +50,15 @@ from ped_pipeline.trajectories import FEATURES
 
 from .bundle import PredictorBundle, read_bundle
 from .observed import Observed, PredictInputError, as_observed
-from .result import UNCALIBRATED, MethodPrediction, StepSet
+from .result import NO_CALIBRATION_TABLE, UNCALIBRATED, MethodPrediction, StepSet
+from .settings import PredictSettings
 
 logger = logging.getLogger(__name__)
 
+# The default method of a predictor folder that records none (written before the default was
+# chosen per run): the method the predictor answered with before.
 DEFAULT_METHOD = TRANSFORMER
+RAW = "none"  # ``level="none"``: the sets as computed, uncalibrated
 # A pedestrian farther than this from every chunk of an intersection's history (and its regions)
 # is "far outside" it (m): more than a crossing's width beyond anywhere people were recorded.
 FAR_OUTSIDE_M = 50.0
@@ -75,6 +81,11 @@ class Predictor:
         intersections: every intersection the run knows (history, regions or configuration).
         extents: per intersection with history or regions, (xmin, ymin, xmax, ymax) in metres.
         steps: sets per pedestrian (R_1 … R_steps).
+        level: the run's level (``predict.level``): what ``predict(level=None)`` answers at.
+        default_method: what ``predict(methods=None)`` answers with: the run's choice (the
+            smallest calibrated mean area at ``level`` on its train + validation tracks), or
+            :data:`DEFAULT_METHOD` for a folder that records none (``default_recorded`` False).
+        default_choice: the table the choice was made from (method, level, mean_area, …), or None.
     """
 
     context: FoldContext
@@ -89,6 +100,10 @@ class Predictor:
     extents: dict[str, np.ndarray]
     steps: int
     embed_batch_size: int = 256
+    level: float = PredictSettings.__dataclass_fields__["level"].default
+    default_method: str = DEFAULT_METHOD
+    default_recorded: bool = False
+    default_choice: pd.DataFrame | None = None
 
     def __deepcopy__(self, memo: dict) -> Predictor:
         # Read-only once built (Annoy indexes cannot be copied): copies share it. kedro-mlflow
@@ -128,6 +143,14 @@ class Predictor:
         )
         extents = _extents(bank, bundle.regions)
         known = set(extents) | set(bundle.regions) | set(params.get("intersections") or ())
+        choice = bundle.default_method
+        if choice is None:
+            logger.warning(
+                "this predictor folder records no default method (written before the default "
+                "was chosen per run): methods=None answers with %s; rerun the training run for "
+                "the smallest calibrated method",
+                DEFAULT_METHOD,
+            )
         return cls(
             context=context,
             table=table,
@@ -143,6 +166,10 @@ class Predictor:
             extents=extents,
             steps=int(selection.steps),
             embed_batch_size=EmbedSettings.from_params(params.get("embed")).batch_size,
+            level=PredictSettings.from_params(params.get("predict")).level,
+            default_method=DEFAULT_METHOD if choice is None else str(choice["method"]),
+            default_recorded=choice is not None,
+            default_choice=None if choice is None else pd.DataFrame(choice["table"]),
         )
 
     @classmethod
@@ -203,12 +230,21 @@ class Predictor:
             return ()
         return tuple(sorted(float(v) for v in self.lambdas["level"].unique()))
 
+    @property
+    def calibrated(self) -> bool:
+        """Whether the run has a λ table (without one every answer is raw, and says so)."""
+        return self.lambdas is not None
+
+    def has_history(self, intersection: str) -> bool:
+        """Whether the run's history holds chunks of ``intersection`` (else it is new to it)."""
+        return bool(len(self.context.bank.of_intersection(intersection)))
+
     def predict(
         self,
         observed: Any,
         intersection: str | None = None,
         methods: Sequence[str] | str | None = None,
-        level: float | None = None,
+        level: float | str | None = None,
     ) -> list[MethodPrediction]:
         """The sets of each pedestrian of ``observed`` by each method, R_1 … R_48.
 
@@ -216,12 +252,15 @@ class Predictor:
             observed: one pedestrian or a batch (see :func:`~.observed.as_observed`: samples
                 ``x y vx vy ax ay`` at 10 Hz, the last 50 used; or raw ``x y t``).
             intersection: where they walk (None: each one's own ``intersection``, else inferred
-                from the position). An intersection the run has no history of is served: the
-                methods that need its history fall back (status and reason say so).
-            methods: names from :attr:`methods` (default: ``transformer_clusters``).
+                from the position). Any name is served: at an intersection the run has no
+                history of, the methods that need its history fall back (status and reason say
+                so) and the answers say ``new_intersection``.
+            methods: names from :attr:`methods` (default: :attr:`default_method`, the run's
+                smallest calibrated method).
             level: a coverage level of the λ table (e.g. 0.99): R_k scaled by λ_k about its
-                centre; None: the sets as computed. Without a λ table every answer says
-                ``uncalibrated``.
+                centre; None: the run's level (:attr:`level`, ``predict.level``); ``"none"``:
+                the sets as computed (uncalibrated). Without a λ table every answer is raw and
+                says so (:data:`~.result.NO_CALIBRATION_TABLE`).
 
         Returns:
             One :class:`MethodPrediction` per pedestrian × method, pedestrian-major.
@@ -237,37 +276,50 @@ class Predictor:
         where = [self._intersection(o) for o in batch]
         infos = self._infos(batch, where, labelled=LABELING in names)
         ctx = self._with_queries(infos, names)
-        out = []
-        for info, obs in zip(infos, batch, strict=True):
-            for name in names:
-                select = None if name == PHYSICS else self.table[name].select
-                outcome, sets = deliver(info, ctx, select, self.steps, self.a_max)
-                clusters, distance = self._assignment(name, info, ctx)
-                scale = lambdas.get(name)
-                out.append(
-                    MethodPrediction(
-                        pedestrian=obs.pedestrian,
-                        intersection=info.intersection,
-                        method=name,
-                        status=outcome.status,
-                        fallback_reason=outcome.reason,
-                        clusters=clusters,
-                        distance=distance,
-                        k=int(outcome.k_used),
-                        T=0 if outcome.result is None else int(outcome.result.T),
-                        level=None if scale is None else float(level),
-                        calibration=calibration,
-                        sets=tuple(
-                            StepSet(k, k * self.context.options.dt, _scaled(z, scale, k))
-                            for k, z in enumerate(sets[1 : self.steps + 1], start=1)
-                        ),
-                    )
-                )
-        return out
+        return [
+            self._answer(obs, info, name, ctx, lambdas, calibration)
+            for info, obs in zip(infos, batch, strict=True)
+            for name in names
+        ]
+
+    def _answer(  # noqa: PLR0913, PLR0917 (one argument per part of the answer)
+        self,
+        obs: Observed,
+        info: InstanceInfo,
+        name: str,
+        ctx: FoldContext,
+        lambdas: Mapping[str, np.ndarray],
+        calibration: Calibration,
+    ) -> MethodPrediction:
+        """One method's answer for one pedestrian: the evaluation's path (``engine.deliver``),
+        R_k scaled by the method's λ_k, labelled with the calibration and the place."""
+        select = None if name == PHYSICS else self.table[name].select
+        outcome, sets = deliver(info, ctx, select, self.steps, self.a_max)
+        clusters, distance = self._assignment(name, info, ctx)
+        scale = lambdas.get(name)
+        return MethodPrediction(
+            pedestrian=obs.pedestrian,
+            intersection=info.intersection,
+            method=name,
+            status=outcome.status,
+            fallback_reason=outcome.reason,
+            clusters=clusters,
+            distance=distance,
+            k=int(outcome.k_used),
+            T=0 if outcome.result is None else int(outcome.result.T),
+            level=calibration.level,
+            calibration=calibration.label,
+            sets=tuple(
+                StepSet(k, k * self.context.options.dt, _scaled(z, scale, k))
+                for k, z in enumerate(sets[1 : self.steps + 1], start=1)
+            ),
+            fold=calibration.fold,
+            new_intersection=not self.has_history(info.intersection),
+        )
 
     def _methods(self, methods: Sequence[str] | str | None) -> list[str]:
         names = (
-            [DEFAULT_METHOD]
+            [self.default_method]
             if methods is None
             else [methods]
             if isinstance(methods, str)
@@ -281,43 +333,55 @@ class Predictor:
         return list(dict.fromkeys(names))
 
     def _lambdas(
-        self, names: Sequence[str], level: float | None
-    ) -> tuple[dict[str, np.ndarray], str]:
-        """λ_1 … λ_S per method at ``level`` (fold ``all`` with CV, ``validation`` without), and
-        how the answers are labelled."""
+        self, names: Sequence[str], level: float | str | None
+    ) -> tuple[dict[str, np.ndarray], Calibration]:
+        """λ_1 … λ_S per method at ``level`` (None: the run's; ``"none"``: no λ) from fold
+        ``all`` with CV, ``validation`` without, and what the answers say about it."""
+        if isinstance(level, str) and level.strip().lower() == RAW:
+            return {}, Calibration(None, None, UNCALIBRATED)
+        asked = self.level if level is None else _level_value(level)
         if self.lambdas is None:
             if level is not None:
                 logger.warning("level=%s asked, but this run has no calibration table", level)
-            return {}, UNCALIBRATED
-        if level is None:
-            return {}, UNCALIBRATED
-        if not isinstance(level, int | float) or not 0 < float(level) < 1:
-            raise PredictInputError(f"level={level!r} must be a number in (0, 1), e.g. 0.99")
+            return {}, Calibration(None, None, NO_CALIBRATION_TABLE)
         table = self.lambdas[self.lambdas["fold"].astype(str).isin(PREDICTOR_FOLDS)]
-        at = table[np.isclose(table["level"].to_numpy(dtype=float), float(level))]
+        at = table[np.isclose(table["level"].to_numpy(dtype=float), asked)]
         if at.empty:
+            which = "the run's level" if level is None else "level"
             raise PredictInputError(
-                f"level={level} is not calibrated in this run; calibrated levels: "
+                f"{which} {asked:g} is not calibrated in this run; calibrated levels: "
                 + ", ".join(f"{v:g}" for v in self.levels)
+                + ' (or level="none" for raw sets)'
             )
         out = {}
         for name in names:
             rows = at[at["method"] == name].sort_values("step")
             if len(rows) < self.steps:
-                raise PredictInputError(f"method {name} has no λ at level {level} in this run")
+                raise PredictInputError(
+                    f"method {name} has no λ at level {asked:g} in this run (calibrated: "
+                    f'{", ".join(sorted(at["method"].unique()))}); ask level="none" for its '
+                    "raw sets"
+                )
             out[name] = rows["lambda"].to_numpy(dtype=np.float64)[: self.steps]
         fold = str(at["fold"].iloc[0])
-        return out, f"calibrated to {float(level):g} (split conformal, fold {fold})"
+        return out, Calibration(
+            asked, fold, f"calibrated to {asked:g} (split conformal, fold {fold})"
+        )
 
     def _intersection(self, obs: Observed) -> str:
-        """The pedestrian's intersection: given and known, or inferred from its last position."""
+        """The pedestrian's intersection: given (any name: one the run knows has its position
+        checked, a new one is served as new), or inferred from its last position."""
         p0 = obs.p0
         if obs.intersection is not None:
             if obs.intersection not in self.intersections:
-                raise PredictInputError(
-                    f"pedestrian {obs.pedestrian}: unknown intersection {obs.intersection!r}; "
-                    f"this model knows {', '.join(self.intersections) or 'none'}"
+                logger.warning(
+                    "pedestrian %s: intersection %r is new to this run (it knows %s): methods "
+                    "needing its history fall back",
+                    obs.pedestrian,
+                    obs.intersection,
+                    ", ".join(self.intersections) or "none",
                 )
+                return obs.intersection
             box = self.extents.get(obs.intersection)
             if box is not None and _distance_to_box(p0, box) > FAR_OUTSIDE_M:
                 raise PredictInputError(
@@ -328,14 +392,16 @@ class Predictor:
                 )
             return obs.intersection
         if not self.extents:
-            raise PredictInputError("this model has no history: name the intersection")
+            raise PredictInputError(
+                "this model has no history: name the intersection (any name is served)"
+            )
         gaps = {name: _distance_to_box(p0, box) for name, box in self.extents.items()}
         nearest = min(gaps, key=gaps.get)
         if gaps[nearest] > FAR_OUTSIDE_M:
             raise PredictInputError(
                 f"pedestrian {obs.pedestrian}: last position ({p0[0]:.1f}, {p0[1]:.1f}) is far "
                 f"outside every intersection (nearest: {nearest}, {gaps[nearest]:.0f} m away); "
-                "check the coordinates' frame or name the intersection"
+                "check the coordinates' frame or name the intersection (a new one is served)"
             )
         inside = [name for name, gap in gaps.items() if gap == 0.0]
         if len(inside) > 1:
@@ -418,6 +484,29 @@ class Predictor:
         distance = float(space.index.assign(np.asarray(vector, np.float64)[None, :]).distance[0])
         clusters = nearest_clusters(space, vector, state.settings.n_clusters)
         return tuple(int(c) for c in clusters), distance if math.isfinite(distance) else None
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """How a request's sets are calibrated: the level and the λ table's fold (None: raw sets)
+    and the answer's ``calibration`` label."""
+
+    level: float | None
+    fold: str | None
+    label: str
+
+
+def _level_value(level: Any) -> float:
+    """A level in (0, 1) from a number or its text (the HTTP column may hold either)."""
+    try:
+        value = float(level)
+    except (TypeError, ValueError):
+        value = math.nan
+    if isinstance(level, bool) or not 0 < value < 1:
+        raise PredictInputError(
+            f'level={level!r} must be a number in (0, 1), e.g. 0.99, or "none" for raw sets'
+        )
+    return value
 
 
 def _scaled(zonotope: Zonotope, lambdas: np.ndarray | None, k: int) -> Zonotope:

@@ -11,7 +11,9 @@ import numpy as np
 
 from ped_pipeline.reachability import Zonotope
 
-UNCALIBRATED = "uncalibrated"
+UNCALIBRATED = "uncalibrated"  # raw sets, asked for (``level="none"``)
+# Raw sets because the run has no λ table (its calibration found no validation or test instances).
+NO_CALIBRATION_TABLE = "uncalibrated: this run has no calibration table"
 
 
 @dataclass(frozen=True)
@@ -56,10 +58,14 @@ class MethodPrediction:
             methods), else None.
         k: history chunks the sets were computed from (0 for the physics bound).
         T: transition columns of the data-driven model (0 for the physics bound).
-        level: the coverage level the sets are calibrated to, or None.
-        calibration: ``uncalibrated`` or how λ was applied (``split conformal, fold all``, or
-            ``fold validation`` for a run without CV).
+        level: the coverage level the sets are calibrated to, or None (raw sets).
+        calibration: how λ was applied (``calibrated to 0.95 (split conformal, fold all)``, or
+            ``fold validation`` for a run without CV), ``uncalibrated`` (raw sets asked for) or
+            :data:`NO_CALIBRATION_TABLE`.
         sets: R_1 … R_S.
+        fold: the λ table's fold applied (``all`` with CV, ``validation`` without), or None.
+        new_intersection: the run has no history of the intersection (named by the caller):
+            methods needing own history fell back, relative-frame methods and the box predict.
     """
 
     pedestrian: str
@@ -74,6 +80,8 @@ class MethodPrediction:
     level: float | None
     calibration: str
     sets: tuple[StepSet, ...]
+    fold: str | None = None
+    new_intersection: bool = False
 
     def to_dict(self, with_sets: bool = True) -> dict[str, Any]:
         out = {
@@ -89,7 +97,9 @@ class MethodPrediction:
             "K": self.k,
             "T": self.T,
             "level": self.level,
+            "fold": self.fold,
             "calibration": self.calibration,
+            "new_intersection": self.new_intersection,
         }
         if with_sets:
             out["sets"] = [s.to_dict() for s in self.sets]

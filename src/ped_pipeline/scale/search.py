@@ -32,9 +32,13 @@ from pydantic import Field
 
 from ped_pipeline.encoder import embed_raw_chunks, fit_encoder
 from ped_pipeline.errors import UserError
-from ped_pipeline.evaluation.calibration import calibrate, gauge_table
 from ped_pipeline.evaluation.fold_encoder import EncoderTraining
-from ped_pipeline.evaluation.method_table import ClusterProducts, method_table
+from ped_pipeline.evaluation.inner_cv import (
+    calibrated_mean_areas,
+    inner_cv_gauges,
+    selection_tracks,
+)
+from ped_pipeline.evaluation.method_table import ClusterProducts
 from ped_pipeline.evaluation.settings import EvaluationSettings
 from ped_pipeline.parallel.runtime import ray_session, require_ray
 from ped_pipeline.parameter_model import section
@@ -325,7 +329,7 @@ def search_data(
     objective: str,
 ) -> SearchData:
     """The trials' data: the train and validation tracks only (never the test tracks)."""
-    pool = track_split[track_split["split"].isin(["train", "validation"])].reset_index(drop=True)
+    pool = selection_tracks(track_split)
     kept = chunks[chunks["track_id"].isin(pool["track_id"])]
     training = EncoderTraining.from_tables(kept, pool, train_params)
     if objective == "encoder_mse":
@@ -370,19 +374,8 @@ def encoder_mse(
 
 def calibrated_area(params: Mapping[str, Any], data: SearchData, settings: TuneSettings) -> float:
     """Mean calibrated area (m²) of ``settings.method`` at coverage ``settings.coverage`` and the
-    final step, cross-conformal over an inner CV by track of the train + validation tracks."""
-    from ped_pipeline.selection.engine import run_methods  # the engine with its pool
-
-    reach = dict(params["reachability"])
-    reach.update(
-        methods=[settings.method],
-        cv_folds=settings.inner_folds,
-        intersections=None,
-        n_jobs=1,
-        backend="process",
-        progress=False,
-    )
-    config = ReachabilityConfig.from_params(reach)
+    final step, cross-conformal over an inner CV by track of the train + validation tracks
+    (``evaluation.inner_cv``, the measure of the predictor's default method too)."""
     evaluation = EvaluationSettings.from_params(params["evaluation"])
     embeddings = None
     if settings.method == "transformer_clusters" and not evaluation.retrain_encoder:
@@ -390,20 +383,18 @@ def calibrated_area(params: Mapping[str, Any], data: SearchData, settings: TuneS
     products = ClusterProducts(
         embeddings, None, None, None, params["cluster"], params["train"], evaluation
     )
-    rows = run_methods(
+    gauges = inner_cv_gauges(
         data.instances,
         data.chunks,
         data.track_split,
         None,
-        settings=config.selection,
-        options=config.options,
-        methods=method_table(
-            config.selection, data.instances, data.chunks, data.track_split, products
-        ),
+        settings=ReachabilityConfig.from_params(params["reachability"]),
+        products=products,
+        methods=[settings.method],
+        inner_folds=settings.inner_folds,
     )
-    _, calibrated = calibrate(gauge_table(rows), [settings.coverage])
-    final = calibrated[calibrated["step"] == calibrated["step"].max()]
-    return float(final["calibrated_area"].mean())
+    areas = calibrated_mean_areas(gauges, [settings.coverage])
+    return float(areas["mean_area"].iloc[0])
 
 
 def _embeddings(train_params: Mapping[str, Any], data: SearchData) -> pd.DataFrame:

@@ -11,6 +11,7 @@ from kedro_mlflow.pipeline import pipeline_ml_factory
 from kedro_mlflow.pipeline.pipeline_ml import PipelineML
 from mlflow.models import ModelSignature
 from mlflow.types import ColSpec, Schema
+from mlflow.types.schema import AnyType
 
 from ped_pipeline.predict.predictor import MODEL_NAME
 
@@ -27,7 +28,7 @@ SIGNATURE = ModelSignature(
             ColSpec("double", "y"),
             *(ColSpec("double", c, required=False) for c in ("vx", "vy", "ax", "ay", "t")),
             ColSpec("string", "method", required=False),
-            ColSpec("double", "level", required=False),
+            ColSpec(AnyType(), "level", required=False),  # a number, or "none": raw sets
         ]
     )
 )

@@ -3,19 +3,80 @@
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 
+import numpy as np
 import pandas as pd
 from mlflow.exceptions import MlflowException
 from mlflow.protos.databricks_pb2 import INVALID_PARAMETER_VALUE
 
 from ped_pipeline.encoder import TrajectoryEncoder
+from ped_pipeline.errors import UserError
+from ped_pipeline.evaluation.calibration import CalibrationSettings
+from ped_pipeline.evaluation.inner_cv import inner_cv_gauges
 from ped_pipeline.evaluation.method_table import MethodResources
 from ped_pipeline.predict import PredictInputError
 from ped_pipeline.predict.bundle import PredictorBundle, assemble_bundle
+from ped_pipeline.predict.default_method import choose_default_method
 from ped_pipeline.predict.predictor import Predictor
+from ped_pipeline.predict.settings import WHERE, PredictSettings
 from ped_pipeline.selection.settings import with_dt
 
 logger = logging.getLogger(__name__)
+
+
+def choose_default(
+    method_resources: MethodResources, predict: dict, calibration: dict
+) -> tuple[pd.DataFrame, dict]:
+    """The run's default method (``predict.default_method``): every method of the run in an
+    inner CV by track (``predict.inner_folds`` folds) over the train + validation tracks, with
+    the run's encoder (no retraining) and cluster spaces fitted per fold; the smallest
+    calibrated mean area at ``predict.level``, the box when nothing beats it. The table (CSV in
+    08_reporting) and the choice (for the predictor folder)."""
+    settings = PredictSettings.from_params(predict)
+    calibration_settings = CalibrationSettings.from_params(calibration)
+    levels = calibration_settings.levels
+    if not np.isclose(settings.level, levels).any():
+        raise UserError(
+            f"{WHERE}: predict.level {settings.level:g} is not one of calibration.levels "
+            f"{list(levels)}: the predictor's answers could not be calibrated to it"
+        )
+    resources = method_resources
+    evaluation = resources.evaluation
+    products = replace(
+        resources.products,
+        raw_feature_standardiser=None,
+        raw_cluster_index=None,
+        transformer_cluster_index=None,
+        evaluation=replace(evaluation, cv=replace(evaluation.cv, retrain_encoder=False)),
+    )
+    gauges = inner_cv_gauges(
+        resources.instances,
+        resources.chunks,
+        resources.track_split,
+        resources.chunk_labels,
+        settings=resources.settings,
+        products=products,
+        methods=resources.settings.methods,
+        inner_folds=settings.inner_folds,
+        n_jobs=resources.settings.n_jobs,
+    )
+    choice = choose_default_method(
+        gauges,
+        settings.level,
+        resamples=calibration_settings.resamples,
+        interval=calibration_settings.interval,
+        seed=calibration_settings.seed,
+    )
+    logger.info(
+        "default method: %s (smallest calibrated mean area at %g on the train + validation "
+        "tracks, %d inner folds):\n%s",
+        choice.method,
+        choice.level,
+        settings.inner_folds,
+        choice.table.to_string(index=False),
+    )
+    return choice.table, choice.record()
 
 
 def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument per input)
@@ -24,21 +85,24 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
     encoder_model: TrajectoryEncoder,
     encoder_normalisation: dict,
     calibration: pd.DataFrame,
+    default_method: dict,
     reachability: dict,
     cluster: dict,
     evaluation: dict,
     embed: dict,
+    predict: dict,
     intersections: dict | None,
     dt: float,
 ) -> PredictorBundle:
     """What inference needs from this run (``predict.bundle.assemble_bundle``), saved as the
     predictor folder, with the parameters it was made with (reachability's ``options.dt``: the
-    data's ``dt``)."""
+    data's ``dt``) and the default method (:func:`choose_default`)."""
     parameters = {
         "reachability": with_dt(reachability, dt),
         "cluster": cluster,
         "evaluation": evaluation,
         "embed": embed,
+        "predict": predict,
         "intersections": sorted(intersections or {}),
     }
     resources = method_resources
@@ -57,13 +121,15 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
         encoder=encoder_model,
         normalisation=encoder_normalisation,
         calibration=calibration,
+        default_method=default_method,
     )
     logger.info(
-        "predictor: %d history chunks of %d intersections, a_max %.3f m/s², %s",
+        "predictor: %d history chunks of %d intersections, a_max %.3f m/s², %s, default %s",
         bundle.history_chunks["chunk_id"].nunique(),
         bundle.history_chunks["intersection"].nunique(),
         bundle.a_max,
         "calibrated" if bundle.calibration is not None else "uncalibrated",
+        default_method["method"],
     )
     return bundle
 
@@ -71,7 +137,8 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
 def predict_observed(predictor: Predictor, observed_tracks: pd.DataFrame) -> list[dict]:
     """The MLflow model's inference: observed tracks (docs/predict.md, "Serving") → one JSON
     answer per pedestrian × method. Optional constant columns ``method`` (comma-separated names)
-    and ``level`` choose the methods and the calibration level.
+    and ``level`` choose the methods and the calibration level (a number, or ``none`` for raw
+    sets; absent: the run's level).
 
     Bad input raises an ``MlflowException`` (INVALID_PARAMETER_VALUE) with the predictor's message:
     the scoring server answers it with HTTP 400 and the message in its ``message`` field.
@@ -95,7 +162,7 @@ def _answers(predictor: Predictor, observed_tracks: pd.DataFrame) -> list[dict]:
     methods = None
     if "method" in options:
         methods = [m.strip() for m in str(options["method"]).split(",") if m.strip()]
-    level = float(options["level"]) if "level" in options else None
+    level = options.get("level")  # a number or "none" (the column admits both)
     answers = predictor.predict(
         table.drop(columns=[c for c in ("method", "level") if c in table.columns]),
         methods=methods,

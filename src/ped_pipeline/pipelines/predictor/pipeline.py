@@ -1,9 +1,10 @@
-"""predictor: the run's products → the predictor folder (training side); observed tracks → sets
-(the inference pipeline of the run's MLflow model, docs/predict.md)."""
+"""predictor: the run's products → the default method (inner CV on the train + validation
+tracks) → the predictor folder (training side); observed tracks → sets (the inference pipeline of
+the run's MLflow model, docs/predict.md)."""
 
 from kedro.pipeline import Node, Pipeline
 
-from .nodes import assemble_predictor, predict_observed
+from .nodes import assemble_predictor, choose_default, predict_observed
 
 INPUT_NAME = "observed_tracks"  # what a caller of the MLflow model sends
 PREDICTOR = "predictor"  # the folder inference reads (the model's one artifact)
@@ -12,6 +13,12 @@ PREDICTOR = "predictor"  # the folder inference reads (the model's one artifact)
 def create_pipeline(**kwargs) -> Pipeline:
     return Pipeline(
         [
+            Node(
+                choose_default,
+                inputs=["method_resources", "params:predict", "params:calibration"],
+                outputs=["default_method_table", "default_method"],
+                name="choose_default_method_node",
+            ),
             Node(
                 assemble_predictor,
                 inputs={
@@ -22,6 +29,7 @@ def create_pipeline(**kwargs) -> Pipeline:
                         "encoder_model",
                         "encoder_normalisation",
                         "calibration",
+                        "default_method",
                     )
                 }
                 | {
@@ -31,13 +39,14 @@ def create_pipeline(**kwargs) -> Pipeline:
                         "cluster",
                         "evaluation",
                         "embed",
+                        "predict",
                         "intersections",
                         "dt",
                     )
                 },
                 outputs=PREDICTOR,
                 name="assemble_predictor_node",
-            )
+            ),
         ]
     )
 
