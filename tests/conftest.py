@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import io
 import os
+import platform
 import shutil
 import subprocess
 import sys
@@ -32,6 +33,9 @@ os.environ["MLFLOW_DISABLE_TELEMETRY"] = "true"
 _STORE = Path(tempfile.mkdtemp(prefix="ped_pipeline_mlflow_"))
 TRACKING_URI = f"sqlite:///{_STORE / 'mlflow.db'}"
 os.environ["MLFLOW_TRACKING_URI"] = TRACKING_URI
+# mlflow's import asks for the processor, which Python finds by running `uname -p` once (then
+# cached): ask here, so that a unit test whose fixture first imports mlflow runs no subprocess.
+platform.processor()
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 SIND = PROJECT_ROOT / "data" / "sind" / "01_raw"
