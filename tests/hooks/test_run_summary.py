@@ -127,3 +127,56 @@ def test_dataset_messages_go_to_debug_and_library_warnings_are_dropped():
     assert LibraryWarningsFilter().filter(_record_of("py.warnings", mlflow_warning)) is False
     ours = "/x/ped_pipeline/encoder/train.py:3: UserWarning: Add type hints to the `predict`"
     assert LibraryWarningsFilter().filter(_record_of("py.warnings", ours)) is True
+
+
+def test_the_summary_leads_with_equal_coverage_beside_the_box_and_names_the_default():
+    import pandas as pd
+
+    calibration = pd.DataFrame(
+        [
+            {
+                "method": m,
+                "level": q,
+                "step": k,
+                "coverage": 0.95,
+                "mean_area": area * (k / 48),
+                "area_ratio_to_physics": area / 40.0,
+                "area_ratio_low": 0.5,
+                "area_ratio_high": 1.5,
+            }
+            for m, area in (("physics", 40.0), ("raw_clusters", 30.0))
+            for q in (0.9, 0.95)
+            for k in (1, 48)
+        ]
+    )
+    default = pd.DataFrame(
+        [
+            {
+                "method": "raw_clusters",
+                "level": 0.95,
+                "mean_area": 28.0,
+                "ratio_to_box": 0.7,
+                "default": True,
+            },
+            {
+                "method": "physics",
+                "level": 0.95,
+                "mean_area": 40.0,
+                "ratio_to_box": 1.0,
+                "default": False,
+            },
+        ]
+    )
+    lines = summary_lines(
+        _record(
+            reachability_summary=REACHABILITY,
+            calibration_summary=calibration,
+            default_method_table=default,
+        )
+    )
+    text = "\n".join(lines)
+    first = next(i for i, line in enumerate(lines) if line.startswith("calibrated to 95 %"))
+    assert first < next(i for i, line in enumerate(lines) if "uncalibrated reachable" in line)
+    raw = next(line for line in lines if "Non-encoded" in line or "raw" in line.lower())
+    assert "30.0 m²" in raw and "0.75 × the box [0.50, 1.50]" in raw
+    assert "default answer: raw_clusters at 95 %" in text and "0.70 × the box" in text

@@ -86,18 +86,41 @@ def test_the_api_in_five_lines(sind_run, sind_root: Path) -> None:
     answers = predictor.predict(observed, intersection="Changchun")
 
     assert [a.pedestrian for a in answers] == [o.pedestrian for o in observed]
+    assert predictor.default_recorded and predictor.level == 0.95
     for answer in answers:
-        assert answer.method == "transformer_clusters"
-        assert answer.intersection == "Changchun"
-        assert answer.calibration == "uncalibrated" and answer.level is None
+        # the default answer: the run's default method, calibrated at the run's level
+        assert answer.method == predictor.default_method
+        assert answer.intersection == "Changchun" and not answer.new_intersection
+        assert (answer.level, answer.fold) == (0.95, "validation")
+        assert answer.calibration == "calibrated to 0.95 (split conformal, fold validation)"
         assert [s.step for s in answer.sets] == list(range(1, 49))
         first = answer.sets[0]
         assert first.area > 0 and np.isclose(first.t, 0.1001)
         # the polygon is the zonotope's: its shoelace area is the set's area
         x, y = first.vertices.T
         assert np.isclose(0.5 * abs(x @ np.roll(y, 1) - y @ np.roll(x, 1)), first.area)
-        if answer.status == "ok":
+        if answer.status == "ok" and answer.method.endswith("_clusters"):
             assert answer.clusters and answer.distance is not None and answer.k > 0
+
+
+def test_the_default_method_is_the_smallest_of_the_runs_table_and_named(sind_run) -> None:
+    table = pd.read_csv(sind_run.project / "data/sind/08_reporting/default_method.csv")
+    recorded = json.loads((sind_run.folder / "default_method.json").read_text())
+    assert set(table["method"]) == {
+        "baseline",
+        "labeling",
+        "raw_clusters",
+        "transformer_clusters",
+        "physics",
+    }
+    finite = table[np.isfinite(table["mean_area"])]
+    smallest = finite.loc[finite["mean_area"].idxmin(), "method"]
+    box = float(table.loc[table["method"] == "physics", "mean_area"].iloc[0])
+    expected = smallest if finite["mean_area"].min() < box else "physics"
+    assert recorded["method"] == expected == table.loc[table["default"], "method"].iloc[0]
+    assert recorded["level"] == 0.95 and (table["level"] == 0.95).all()
+    console = sind_run.result.stdout + sind_run.result.stderr
+    assert f"default answer: {expected}" in console
 
 
 def test_sets_equal_the_evaluations_for_the_evaluated_instances(sind_run, predictor) -> None:
@@ -114,7 +137,7 @@ def test_sets_equal_the_evaluations_for_the_evaluated_instances(sind_run, predic
         Observed(row.instance_id, values[row.chunk_id], row.intersection)
         for row in instances.itertuples()
     ]
-    answers = predictor.predict(observed, methods=methods)
+    answers = predictor.predict(observed, methods=methods, level="none")
     got = {(a.pedestrian, a.method): a for a in answers}
     assert len(got) == len(sets)
     for row in sets.itertuples():
@@ -134,8 +157,11 @@ def test_an_intersection_without_history_is_served_with_fallbacks(sind_run, sind
     bundle.history_embeddings = None
     predictor = Predictor.from_bundle(bundle)
     observed = read_track_file(sind_root / SIND_FILE, intersection="Changchun")[:2]
-    answers = predictor.predict(observed, methods=["baseline", "all_history", "raw_clusters"])
+    answers = predictor.predict(
+        observed, methods=["baseline", "all_history", "raw_clusters"], level="none"
+    )
     by_method = {a.method: a for a in answers[:3]}
+    assert all(a.new_intersection for a in answers)
     assert by_method["baseline"].status.startswith("fallback_physics")
     assert by_method["all_history"].status.startswith("fallback_physics")
     assert len(by_method["raw_clusters"].sets) == 48
@@ -147,7 +173,6 @@ def test_bad_inputs_are_answered_and_the_next_request_served(predictor, sind_roo
         "need >= 50 samples, got 5": pd.DataFrame(good.past[:5], columns=FEATURES),
         "NaN/inf": pd.DataFrame(np.where(np.eye(50, 6) > 0, np.nan, good.past), columns=FEATURES),
         "missing columns vx": pd.DataFrame(good.past[:, :2], columns=["x", "y"]),
-        "unknown intersection 'Atlantis'": Observed("p", good.past, "Atlantis"),
         "far outside every intersection": Observed("p", good.past + [5e4, 5e4, 0, 0, 0, 0]),
         "unknown method(s) ['teleport']": good,
     }
@@ -156,6 +181,9 @@ def test_bad_inputs_are_answered_and_the_next_request_served(predictor, sind_roo
             predictor.predict(observed, methods="teleport" if "teleport" in message else None)
         assert message in caught.value.message
     assert len(predictor.predict(good)[0].sets) == 48
+    # any intersection is served: a new one is flagged, not refused
+    [new] = predictor.predict(Observed("p", good.past, "Atlantis"))
+    assert new.new_intersection and new.intersection == "Atlantis" and len(new.sets) == 48
 
 
 def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -214,6 +242,51 @@ def test_cli_on_a_sind_file_and_an_xy_file(sind_run, sind_root, tmp_path) -> Non
     assert done.returncode == 0, done.stderr
     features = json.loads(out.read_text())["features"]
     assert {f["properties"]["method"] for f in features} == {"raw_clusters", "physics"}
+
+    # a new intersection, named: served, flagged in the JSON and GeoJSON, said on stderr
+    answers_json = tmp_path / "sets.json"
+    done = _cli(
+        "--model",
+        str(sind_run.folder),
+        "--tracks",
+        str(xy),
+        "--intersection",
+        "Xian",
+        "--method",
+        "baseline",
+        "--method",
+        "raw_clusters",
+        "--out",
+        str(out),
+        "--json",
+        str(answers_json),
+        cwd=sind_run.project,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "intersection Xian is new to this run" in done.stderr
+    answers = {a["method"]: a for a in json.loads(answers_json.read_text())}
+    assert all(a["new_intersection"] and a["intersection"] == "Xian" for a in answers.values())
+    assert answers["baseline"]["status"] == "fallback_physics:no_own_intersection_history"
+    assert answers["raw_clusters"]["level"] == 0.95 and answers["raw_clusters"]["fold"]
+    assert all(f["properties"]["new_intersection"] for f in json.loads(out.read_text())["features"])
+    done = _cli(
+        "--model",
+        str(sind_run.folder),
+        "--tracks",
+        str(xy),
+        "--intersection",
+        "Changchun",
+        "--level",
+        "none",
+        "--out",
+        str(out),
+        "--json",
+        str(answers_json),
+        cwd=sind_run.project,
+    )
+    assert done.returncode == 0, done.stderr
+    [raw] = json.loads(answers_json.read_text())
+    assert raw["level"] is None and raw["calibration"] == "uncalibrated"
 
     failed = _cli(
         "--model",
@@ -292,8 +365,30 @@ def test_served_model_answers_sets_and_bad_input(sind_run, sind_root, tmp_path) 
         status, text = _post(url, body)
         assert status == 200, text
         [answer] = json.loads(text)["predictions"]
-        assert answer["method"] == "transformer_clusters" and len(answer["sets"]) == 48
-        assert answer["calibration"] == "uncalibrated"
+        default = json.loads((sind_run.folder / "default_method.json").read_text())["method"]
+        assert answer["method"] == default and len(answer["sets"]) == 48
+        assert (answer["level"], answer["fold"]) == (0.95, "validation")
+        assert answer["calibration"].startswith("calibrated to 0.95")
+        assert answer["new_intersection"] is False
+
+        # a new intersection over HTTP, raw sets asked explicitly
+        elsewhere = table.assign(intersection="Xian", method="baseline,raw_clusters", level="none")
+        status, text = _post(
+            url, {"dataframe_split": elsewhere.to_dict(orient="split", index=False)}
+        )
+        assert status == 200, text
+        answers = {a["method"]: a for a in json.loads(text)["predictions"]}
+        assert all(a["new_intersection"] and a["intersection"] == "Xian" for a in answers.values())
+        assert answers["baseline"]["status"] == "fallback_physics:no_own_intersection_history"
+        assert all(a["level"] is None for a in answers.values())
+        assert all(len(a["sets"]) == 48 for a in answers.values())
+        # a number as the level
+        status, text = _post(
+            url,
+            {"dataframe_split": table.assign(level=0.9).to_dict(orient="split", index=False)},
+        )
+        assert status == 200, text
+        assert json.loads(text)["predictions"][0]["level"] == 0.9
 
         short = {"dataframe_split": table.iloc[:5].to_dict(orient="split", index=False)}
         status, text = _post(url, short)
@@ -331,7 +426,7 @@ def test_a_lambda_table_scales_the_sets_about_their_centres(sind_run, sind_root)
     )
     predictor = Predictor.from_bundle(bundle)
     observed = read_track_file(sind_root / SIND_FILE, intersection="Changchun")[:1]
-    [plain] = predictor.predict(observed, methods=["raw_clusters"])
+    [plain] = predictor.predict(observed, methods=["raw_clusters"], level="none")
     [scaled] = predictor.predict(observed, methods=["raw_clusters"], level=0.9)
     assert plain.calibration == "uncalibrated" and scaled.level == 0.9
     assert scaled.calibration.startswith("calibrated to 0.9")

@@ -1,5 +1,6 @@
-"""The last lines of every ``kedro run``: what ran, where it was logged, what it found, where the
-results are and how to open them; a failed run ends with its one-line reason.
+"""The last lines of every ``kedro run``: what ran, where it was logged, what it found (first the
+methods at equal coverage, each beside the calibrated box, and the predictor's default method),
+where the results are and how to open them; a failed run ends with its one-line reason.
 
 The numbers are read from the run's own outputs as they are saved (``after_dataset_saved``), so
 the summary costs no extra loading and reports only what this run produced. The lines go to the
@@ -34,6 +35,8 @@ HEADLINE_DATASETS = (
     "cluster_report",
     "reachability_summary",
     "evaluation_summary",
+    "calibration_summary",
+    "default_method_table",
 )
 TABLE_I_DATASETS = ("table_i_markdown", "table_i")
 FIGURE_SUFFIXES = (".png",)
@@ -209,12 +212,71 @@ class MethodResults:
     def lines(self) -> list[str]:
         if not self.methods:
             return []
-        return [f"reachable sets over {self.instances} instances (inclusion, mean final area):"] + [
+        return [
+            f"uncalibrated reachable sets over {self.instances} instances (inclusion, mean final "
+            "area):"
+        ] + [
             f"  {method_label(m.method):<14} inclusion at {m.horizon or '?'} "
             f"{_shown(m.inclusion, 100, '%'):>8}   mean final area "
             f"{_shown(m.mean_final_area, 1, 'm²'):>10}"
             for m in self.methods
         ]
+
+
+@dataclass(frozen=True)
+class EqualCoverage:
+    """``calibration_summary`` at one level and the final step: each method's calibrated
+    coverage, mean area and ratio to the calibrated box (the physics bound, the same v₀), with
+    the 90 % intervals; and the run's default method (``default_method_table``), if chosen."""
+
+    level: float
+    horizon: float  # s
+    rows: list[dict]
+    default: dict | None
+
+    @classmethod
+    def from_tables(
+        cls, summary: Any, default_table: Any | None, dt: float = 0.1001
+    ) -> EqualCoverage | None:
+        if summary is None or len(summary) == 0:
+            return None
+        chosen = None
+        if default_table is not None and len(default_table):
+            picked = default_table[default_table["default"].astype(bool)]
+            chosen = picked.iloc[0].to_dict() if len(picked) else None
+        levels = sorted(float(v) for v in summary["level"].unique())
+        level = float(chosen["level"]) if chosen else (0.95 if 0.95 in levels else levels[-1])
+        step = int(summary["step"].max())
+        at = summary[(summary["step"] == step) & (summary["level"].astype(float) == level)]
+        return cls(level, step * dt, at.to_dict("records"), chosen)
+
+    def lines(self) -> list[str]:
+        out = []
+        if self.rows:
+            out.append(
+                f"calibrated to {100 * self.level:g} % coverage (final sets at {self.horizon:.1f} s;"
+                " area ÷ the calibrated box's, the same v₀; 90 % intervals):"
+            )
+            for r in sorted(self.rows, key=lambda r: r["mean_area"]):
+                ratio = (
+                    "the box"
+                    if r["method"] == "physics"
+                    else f"{r['area_ratio_to_physics']:.2f} × the box "
+                    f"[{r['area_ratio_low']:.2f}, {r['area_ratio_high']:.2f}]"
+                )
+                out.append(
+                    f"  {method_label(r['method']):<14} coverage {_shown(r['coverage'], 100, '%'):>8}"
+                    f"   mean area {_shown(r['mean_area'], 1, 'm²'):>10}   {ratio}"
+                )
+        if self.default is not None:
+            d = self.default
+            out.append(
+                f"default answer: {d['method']} at {100 * float(d['level']):g} % (the smallest "
+                f"calibrated mean area on the train + validation tracks, inner CV: "
+                f"{_shown(d['mean_area'], 1, 'm²')}, {d['ratio_to_box']:.2f} × the box; "
+                "08_reporting/default_method.csv)"
+            )
+        return out
 
 
 def summary_lines(record: RunRecord, error: BaseException | None = None) -> list[str]:
@@ -237,6 +299,11 @@ def summary_lines(record: RunRecord, error: BaseException | None = None) -> list
         lines += LearningCheck.from_report(saved["learning_check_report"]).lines()
     if "cluster_report" in saved:
         lines += ClusterReport.from_report(saved["cluster_report"]).lines()
+    equal = EqualCoverage.from_tables(
+        saved.get("calibration_summary"), saved.get("default_method_table")
+    )
+    if equal is not None:
+        lines += equal.lines()
     results = saved.get("evaluation_summary") or saved.get("reachability_summary")
     if results:
         lines += MethodResults.from_report(results).lines()
