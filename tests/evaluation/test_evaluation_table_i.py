@@ -102,3 +102,30 @@ def test_markdown_marks_inclusion_fallbacks_and_the_paper():
     assert "| intersection | row | instance | Baseline | m |" in text  # labels; an unknown id as is
     assert "| cross_illegal | 657.05 |" in text  # the paper's Table I beside
     assert "1500.00 ✓ (fallback_history)" not in text  # a3 is no scenario instance
+
+
+def test_markdown_leads_with_equal_coverage_and_the_ratio_to_the_box():
+    table = table_i(_results(), ["baseline", "m"])
+    equal = pd.DataFrame(
+        [
+            {
+                "scope": scope,
+                "method": m,
+                "level": 0.95,
+                "n": 9,
+                "coverage": 0.95,
+                "mean_area": area,
+                "median_area": area,
+            }
+            for scope in ("all", "A")
+            for m, area in (("baseline", 80.0), ("m", 20.0), ("physics", 40.0))
+        ]
+    )
+    text = table_i_markdown(table, ["baseline", "m"], equal)
+    assert text.startswith("# Table I at equal coverage (95 %")
+    assert text.index("equal coverage") < text.index("uncalibrated")
+    lead = text[: text.index("uncalibrated\n")]
+    assert "| m | 9 | 95.0 % | 20.00 | 0.50 |" in lead  # smallest first, ÷ the box
+    assert "| Physics bound | 9 | 95.0 % | 40.00 | 1.00 |" in lead or "| 40.00 | 1.00 |" in lead
+    assert "| Baseline | 9 | 95.0 % | 80.00 | 2.00 |" in lead
+    assert table_i_markdown(table, ["baseline", "m"]).startswith("# Table I: final-set area")

@@ -46,9 +46,13 @@ def methods_present(results: pd.DataFrame, methods: Sequence[str]) -> list[str]:
 
 
 def build_table_i(
-    results: pd.DataFrame, methods: Sequence[str], settings: TableISettings
+    results: pd.DataFrame,
+    methods: Sequence[str],
+    settings: TableISettings,
+    equal_coverage: pd.DataFrame | None = None,
 ) -> tuple[pd.DataFrame, str]:
-    """Table I (frame and Markdown) by the rule of ``evaluation.table_i``."""
+    """Table I (frame and Markdown) by the rule of ``evaluation.table_i``; the Markdown led by
+    ``equal_coverage`` (``table_i_calibrated``) where given."""
     require_results(results)
     methods = methods_present(results, methods)
     table = table_i(
@@ -58,7 +62,7 @@ def build_table_i(
         reference=settings.reference_method,
         outlier_area=settings.outlier_area,
     )
-    return table, table_i_markdown(table, methods)
+    return table, table_i_markdown(table, methods, equal_coverage)
 
 
 def evaluation_summary(

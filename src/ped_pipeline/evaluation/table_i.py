@@ -1,4 +1,6 @@
-"""Table I of the paper, by a stated rule, from the ``reachable_sets`` results.
+"""Table I of the paper, by a stated rule, from the ``reachable_sets`` results, led by the same
+methods at equal coverage (each calibrated to one level, its mean area beside the calibrated
+box's: the only comparison of areas that means something, docs/calibration.md).
 
 Rule: for each intersection and each oracle label cross_illegal /
 cross_now / not_cross, the scenario instance is the one whose final area of the reference method
@@ -229,12 +231,52 @@ def _cell(row: dict, m: str) -> str:
     return text
 
 
-def table_i_markdown(table: pd.DataFrame, methods: Sequence[str]) -> str:
-    """Table I as Markdown (areas in m²; methods by their display labels), with the paper's
-    Table I beside it."""
+BOX = "physics"  # the calibrated box every equal-coverage area is divided by
+
+
+def equal_coverage_lead(equal_coverage: pd.DataFrame | None) -> list[str]:
+    """The lead of Table I: per method, over all instances, the coverage and mean area at equal
+    coverage (``table_i_calibrated``: scope, method, level, n, coverage, mean_area, median_area)
+    and the ratio to the calibrated box's mean area (the same v₀ for every method and the box);
+    nothing without such a table."""
+    if equal_coverage is None or equal_coverage.empty:
+        return []
+    rows = equal_coverage[equal_coverage["scope"].astype(str) == ALL]
+    if rows.empty:
+        return []
+    box = rows.loc[rows["method"] == BOX, "mean_area"]
+    box_area = float(box.iloc[0]) if len(box) else math.nan
+    level = 100 * float(rows["level"].iloc[0])
+    lines = [
+        f"# Table I at equal coverage ({level:g} %, final sets at 4.8 s)",
+        "",
+        "Every method's sets scaled by its calibrated λ to the same coverage (docs/calibration.md),"
+        " its mean area beside the calibrated box's (the physics bound, the same v₀ for every"
+        " method and the box): below 1 is smaller than the box. The uncalibrated table follows.",
+        "",
+        "| method | n | coverage | mean area (m²) | ÷ the box |",
+        "|---|---|---|---|---|",
+    ]
+    for r in rows.sort_values("mean_area", kind="stable").to_dict("records"):
+        ratio = r["mean_area"] / box_area if math.isfinite(box_area) and box_area > 0 else math.nan
+        shown = "–" if math.isnan(ratio) else f"{ratio:.2f}"
+        lines.append(
+            f"| {method_label(r['method'])} | {int(r['n'])} | {100 * r['coverage']:.1f} % | "
+            f"{r['mean_area']:.2f} | {shown} |"
+        )
+    return [*lines, ""]
+
+
+def table_i_markdown(
+    table: pd.DataFrame, methods: Sequence[str], equal_coverage: pd.DataFrame | None = None
+) -> str:
+    """Table I as Markdown (areas in m²; methods by their display labels), led by the methods at
+    equal coverage (:func:`equal_coverage_lead`, when ``equal_coverage`` is given), with the
+    paper's Table I beside it."""
     head = ["intersection", "row", "instance", *[method_label(m) for m in methods]]
     lines = [
-        "# Table I: final-set area (m²) at 4.8 s",
+        *equal_coverage_lead(equal_coverage),
+        "# Table I: final-set area (m²) at 4.8 s, uncalibrated",
         "",
         "Scenario rows: the instance whose baseline final area is the median of its label's "
         "instances at that intersection (ties by chunk_id); ✓/✗ = truth inside the final set; "

@@ -23,13 +23,17 @@ logger = logging.getLogger(__name__)
 
 
 def make_table_i(
-    reachable_sets: pd.DataFrame, method_resources: MethodResources
+    reachable_sets: pd.DataFrame,
+    method_resources: MethodResources,
+    table_i_calibrated: pd.DataFrame | None = None,
 ) -> tuple[pd.DataFrame, str]:
-    """Table I (CSV frame and Markdown) by the rule of ``evaluation.table_i``."""
+    """Table I (CSV frame and Markdown) by the rule of ``evaluation.table_i``, its Markdown led by
+    the equal-coverage table (``table_i_calibrated``) with each method's ratio to the box."""
     table, markdown = build_table_i(
         reachable_sets,
         method_resources.settings.methods,
         method_resources.evaluation.table_i,
+        table_i_calibrated,
     )
     logger.info("Table I:\n%s", markdown)
     return table, markdown

@@ -16,7 +16,7 @@ def create_pipeline(**kwargs) -> Pipeline:
         [
             Node(
                 nodes.make_table_i,
-                inputs=["reachable_sets", "method_resources"],
+                inputs=["reachable_sets", "method_resources", "table_i_calibrated"],
                 outputs=["table_i", "table_i_markdown"],
                 name="build_table_i_node",
             ),
