@@ -59,7 +59,8 @@ def prediction_figure(
         ax.set_ylim(centre[1] - span, centre[1] + span)
         ax.set_aspect("equal")
         calibration = mine[0].calibration if mine else ""
-        ax.set_title(f"{item.pedestrian} at {where} ({calibration})", fontsize=9)
+        new = " (new intersection)" if mine and mine[0].new_intersection else ""
+        ax.set_title(f"{item.pedestrian} at {where}{new} ({calibration})", fontsize=9)
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
         ax.legend(fontsize=6, loc="best")
