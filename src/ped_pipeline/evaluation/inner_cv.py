@@ -41,8 +41,8 @@ def inner_cv_gauges(  # noqa: PLR0913 (the engine's inputs)
     n_jobs: int = 1,
 ) -> pd.DataFrame:
     """The gauge table (``calibration.gauge_table``) of ``methods`` over the train + validation
-    tracks' instances, each predicted in an inner CV by track of ``inner_folds`` folds
-    (``settings.cv_by`` decides what a fold leaves out) with history from the other folds."""
+    tracks' instances, each predicted in an inner CV by track of ``inner_folds`` folds with
+    history from the other folds (whatever ``settings.cv_by`` the run's own evaluation uses)."""
     pool = selection_tracks(track_split)
     kept = set(pool["track_id"])
     chunks = chunks[chunks["track_id"].isin(kept)]
@@ -51,6 +51,7 @@ def inner_cv_gauges(  # noqa: PLR0913 (the engine's inputs)
         settings,
         methods=list(methods),
         cv_folds=inner_folds,
+        cv_by="track",
         intersections=None,
         n_jobs=n_jobs,
         backend="process",
