@@ -140,6 +140,8 @@ def test_geojson_polygons_follow_the_zonotope_vertices() -> None:
         "area": 2.0,
         "status": "ok",
         "calibration": "uncalibrated",
+        "fold": None,
+        "new_intersection": False,
     }
     assert second["geometry"]["type"] == "LineString"
 
