@@ -2,7 +2,8 @@
 
 No Kedro here: :mod:`.observed` checks and prepares the input, :mod:`.result` is the answer,
 :mod:`.predictor` holds a run's fitted state and predicts, :mod:`.geojson` and :mod:`.plot` write
-the answer out, :mod:`.bundle` is the predictor folder a run leaves.
+the answer out, :mod:`.bundle` is the predictor folder a run leaves, :mod:`.default_method` the
+choice of the run's default method, :mod:`.settings` the ``predict`` parameters.
 """
 
 from ped_pipeline.predict.geojson import sets_geojson, write_geojson
@@ -15,11 +16,17 @@ from ped_pipeline.predict.observed import (
     from_samples,
     read_track_file,
 )
-from ped_pipeline.predict.result import UNCALIBRATED, MethodPrediction, StepSet
+from ped_pipeline.predict.result import (
+    NO_CALIBRATION_TABLE,
+    UNCALIBRATED,
+    MethodPrediction,
+    StepSet,
+)
 
 __all__ = [
     "DEFAULT_METHOD",
     "MODEL_NAME",
+    "NO_CALIBRATION_TABLE",
     "OBSERVED",
     "UNCALIBRATED",
     "MethodPrediction",
