@@ -16,7 +16,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -104,6 +104,7 @@ class Predictor:
     default_method: str = DEFAULT_METHOD
     default_recorded: bool = False
     default_choice: pd.DataFrame | None = None
+    _lambda_cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __deepcopy__(self, memo: dict) -> Predictor:
         # Read-only once built (Annoy indexes cannot be copied): copies share it. kedro-mlflow
@@ -344,29 +345,38 @@ class Predictor:
             if level is not None:
                 logger.warning("level=%s asked, but this run has no calibration table", level)
             return {}, Calibration(None, None, NO_CALIBRATION_TABLE)
-        table = self.lambdas[self.lambdas["fold"].astype(str).isin(PREDICTOR_FOLDS)]
-        at = table[np.isclose(table["level"].to_numpy(dtype=float), asked)]
-        if at.empty:
+        at = self._lambdas_at(asked)
+        if at is None:
             which = "the run's level" if level is None else "level"
             raise PredictInputError(
                 f"{which} {asked:g} is not calibrated in this run; calibrated levels: "
                 + ", ".join(f"{v:g}" for v in self.levels)
                 + ' (or level="none" for raw sets)'
             )
-        out = {}
-        for name in names:
-            rows = at[at["method"] == name].sort_values("step")
-            if len(rows) < self.steps:
-                raise PredictInputError(
-                    f"method {name} has no λ at level {asked:g} in this run (calibrated: "
-                    f'{", ".join(sorted(at["method"].unique()))}); ask level="none" for its '
-                    "raw sets"
-                )
-            out[name] = rows["lambda"].to_numpy(dtype=np.float64)[: self.steps]
-        fold = str(at["fold"].iloc[0])
-        return out, Calibration(
+        fold, by_method = at
+        missing = [name for name in names if name not in by_method]
+        if missing:
+            raise PredictInputError(
+                f"method {missing[0]} has no λ at level {asked:g} in this run (calibrated: "
+                f'{", ".join(sorted(by_method))}); ask level="none" for its raw sets'
+            )
+        return {name: by_method[name] for name in names}, Calibration(
             asked, fold, f"calibrated to {asked:g} (split conformal, fold {fold})"
         )
+
+    def _lambdas_at(self, level: float) -> tuple[str, dict[str, np.ndarray]] | None:
+        """The λ table's fold and λ_1 … λ_S of every method calibrated at ``level`` (None: not
+        a level of the table); read once per level (requests at the same level reuse it)."""
+        if level not in self._lambda_cache:
+            table = self.lambdas[self.lambdas["fold"].astype(str).isin(PREDICTOR_FOLDS)]
+            at = table[np.isclose(table["level"].to_numpy(dtype=float), level)]
+            by_method = {
+                str(name): rows.sort_values("step")["lambda"].to_numpy(np.float64)[: self.steps]
+                for name, rows in at.groupby("method", sort=False)
+                if len(rows) >= self.steps
+            }
+            self._lambda_cache[level] = None if at.empty else (str(at["fold"].iloc[0]), by_method)
+        return self._lambda_cache[level]
 
     def _intersection(self, obs: Observed) -> str:
         """The pedestrian's intersection: given (any name: one the run knows has its position
