@@ -96,6 +96,12 @@ class Parameters(BaseModel):
         self.ingest_settings()  # the top-level keys and the group, checked together
         return self
 
+    @model_validator(mode="after")
+    def _check_predict_level(self) -> Parameters:
+        """The predictor's level must be one its λ table will hold (a level of calibration)."""
+        self.predict.check_level(self.calibration.levels)
+        return self
+
     def ingest_settings(self) -> IngestSettings:
         """The top-level ingest keys and the ``ingest`` group as one :class:`IngestSettings`."""
         return IngestSettings.from_params(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from typing import Annotated
 
 from pydantic import Field
@@ -36,3 +38,12 @@ class PredictSettings:
             raise UserError(f"{WHERE}: predict.level must lie in (0, 1), got {self.level}")
         if self.inner_folds < 2:
             raise UserError(f"{WHERE}: predict.inner_folds must be >= 2, got {self.inner_folds}")
+
+    def check_level(self, levels: Sequence[float]) -> None:
+        """``level`` is one of the calibration's ``levels`` (else no answer could be calibrated)."""
+        if not any(math.isclose(self.level, float(q), abs_tol=1e-12) for q in levels):
+            raise UserError(
+                f"predict.level {self.level:g} is not one of calibration.levels "
+                f"{[float(q) for q in levels]}: the predictor's answers could not be calibrated "
+                "to it; add it to calibration.levels or choose one of them"
+            )

@@ -5,13 +5,11 @@ from __future__ import annotations
 import logging
 from dataclasses import replace
 
-import numpy as np
 import pandas as pd
 from mlflow.exceptions import MlflowException
 from mlflow.protos.databricks_pb2 import INVALID_PARAMETER_VALUE
 
 from ped_pipeline.encoder import TrajectoryEncoder
-from ped_pipeline.errors import UserError
 from ped_pipeline.evaluation.calibration import CalibrationSettings
 from ped_pipeline.evaluation.inner_cv import inner_cv_gauges
 from ped_pipeline.evaluation.method_table import MethodResources
@@ -19,7 +17,7 @@ from ped_pipeline.predict import PredictInputError
 from ped_pipeline.predict.bundle import PredictorBundle, assemble_bundle
 from ped_pipeline.predict.default_method import choose_default_method
 from ped_pipeline.predict.predictor import Predictor
-from ped_pipeline.predict.settings import WHERE, PredictSettings
+from ped_pipeline.predict.settings import PredictSettings
 from ped_pipeline.selection.settings import with_dt
 
 logger = logging.getLogger(__name__)
@@ -35,12 +33,7 @@ def choose_default(
     08_reporting) and the choice (for the predictor folder)."""
     settings = PredictSettings.from_params(predict)
     calibration_settings = CalibrationSettings.from_params(calibration)
-    levels = calibration_settings.levels
-    if not np.isclose(settings.level, levels).any():
-        raise UserError(
-            f"{WHERE}: predict.level {settings.level:g} is not one of calibration.levels "
-            f"{list(levels)}: the predictor's answers could not be calibrated to it"
-        )
+    settings.check_level(calibration_settings.levels)
     resources = method_resources
     evaluation = resources.evaluation
     products = replace(
