@@ -227,3 +227,19 @@ def test_a_new_intersection_is_served_with_fallbacks_and_flagged(bundle, observe
     assert boxed.new_intersection and boxed.level == 0.95
     with pytest.raises(PredictInputError, match="outside intersection"):
         predictor.predict(far, intersection=observed[1])
+
+
+def test_the_level_must_be_one_the_calibration_holds() -> None:
+    from pydantic import ValidationError
+
+    from ped_pipeline.errors import UserError
+    from ped_pipeline.predict.settings import PredictSettings
+    from ped_pipeline.schema import Parameters
+
+    PredictSettings(level=0.95).check_level([0.9, 0.95, 0.99])
+    with pytest.raises(UserError, match=r"predict.level 0.8 is not one of calibration.levels"):
+        PredictSettings(level=0.8).check_level([0.9, 0.95, 0.99])
+    with pytest.raises(ValidationError, match="predict.level 0.8"):  # before any run
+        Parameters.model_validate({"predict": {"level": 0.8}})
+    with pytest.raises(UserError, match=r"predict.level must lie in \(0, 1\)"):
+        PredictSettings(level=1.5)
