@@ -294,6 +294,48 @@ table_i_calibrated_markdown:
     kedro-viz:
       layer: reporting
 
+# Per place (intersection or scene; docs/ethucy.md): every method's calibrated coverage and mean
+# area at each calibration level, final step; the constant-velocity forecast's ADE / FDE.
+calibration_by_place:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: ped_pipeline.datasets.atomic.CSVDataset
+    filepath: ${globals:data_root}/08_reporting/calibration_by_place.csv
+    save_args:
+      index: false
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+calibration_by_place_markdown:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: ped_pipeline.datasets.atomic.TextDataset
+    filepath: ${globals:data_root}/08_reporting/calibration_by_place.md
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+displacement_errors:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: ped_pipeline.datasets.atomic.CSVDataset
+    filepath: ${globals:data_root}/08_reporting/displacement_errors.csv
+    save_args:
+      index: false
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+displacement_errors_markdown:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: ped_pipeline.datasets.atomic.TextDataset
+    filepath: ${globals:data_root}/08_reporting/displacement_errors.md
+  metadata:
+    kedro-viz:
+      layer: reporting
+
 # ---------------------------------------------------------------- demo_data
 # The embedded demo (docs/demo_data.md), written to the demo folder by the demo pipelines only
 # (`kedro run --pipelines=demo`); its recordings are raw_recordings, so raw_dir must be that folder.

@@ -1,8 +1,9 @@
 """Raw recordings → one table of samples, with every bad row or file quarantined, never lost.
 
-Two formats: SinD's ``Ped_smoothed_tracks.csv`` (positions, velocities and accelerations at
+Three formats: SinD's ``Ped_smoothed_tracks.csv`` (positions, velocities and accelerations at
 dt = 0.1001 s) and plain ``xy`` text files (frame, agent id, x, y) that are resampled onto dt and
-differentiated with a Savitzky–Golay filter. Ids follow docs/method.md §8.
+differentiated with a Savitzky–Golay filter; ``ethucy`` files (:mod:`.ethucy`, frame ped x y on
+the grid of dt). Ids follow docs/method.md §8.
 
 Files are read line by line: every non-blank line after the header is one row, known by its line
 number in the file, and a bad row is quarantined alone; only an unusable header quarantines a whole
@@ -26,6 +27,7 @@ from pydantic import Field, SkipValidation
 from ped_pipeline.constants import DT  # re-exported as ped_pipeline.trajectories.DT
 from ped_pipeline.parameter_model import section
 
+from .ethucy import parse_ethucy
 from .quarantine import InputDataError, Quarantine, Source
 from .sind import parse_sind
 from .track_ids import intersection_of
@@ -47,7 +49,8 @@ TRACK_COLUMNS = (
     "ax",
     "ay",
 )
-RAW_FORMATS = ("sind", "xy")
+RAW_FORMATS = ("sind", "xy", "ethucy")
+PARSERS = {"sind": parse_sind, "xy": parse_xy, "ethucy": parse_ethucy}
 
 
 @section("ingest", error=SettingsError)
@@ -62,7 +65,7 @@ class IngestSettings:
     key and where to set it.
     """
 
-    raw_format: Annotated[SkipValidation[str], Field(description="sind or xy")] = "sind"
+    raw_format: Annotated[SkipValidation[str], Field(description="sind, xy or ethucy")] = "sind"
     frame_rate: Annotated[
         SkipValidation[float],
         Field(
@@ -155,11 +158,12 @@ def ingest_recordings(
     are listed. rows_in = rows_kept + rows_quarantined + rows in dropped tracks, per recording.
     """
     settings = settings or IngestSettings()
-    parse = parse_sind if settings.raw_format == "sind" else parse_xy
+    parse = PARSERS[settings.raw_format]
     quarantine = Quarantine(strict=settings.strict)
     parts, per_recording, dropped = [], {}, {}
     for recording, read in recordings.items():
-        source = Source(recording, f"{recording}/{suffix}" if suffix else recording, quarantine)
+        file = f"{recording}{suffix}" if suffix.startswith(".") else f"{recording}/{suffix}"
+        source = Source(recording, file if suffix else recording, quarantine)
         entries_before = len(quarantine.parts)
         try:
             samples, splits, too_short = parse(read(), source, settings)

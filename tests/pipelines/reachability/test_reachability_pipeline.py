@@ -122,6 +122,7 @@ def _run_stage(**overrides) -> dict:
             "params:raw_dir": MemoryDataset(str(SIND)),
             "params:reachability": MemoryDataset(params),
             "params:reachability.steps": MemoryDataset(params["steps"]),
+            "params:chunking.chunk_length": MemoryDataset(50),
             "params:reachability.regions": MemoryDataset(params["regions"]),
             "params:dt": MemoryDataset(DT),
             # Inputs of the cluster methods, which these methods never read.

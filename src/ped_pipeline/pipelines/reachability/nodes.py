@@ -14,11 +14,24 @@ from ped_pipeline.evaluation.calibration_report import (
     equal_coverage_markdown,
     equal_coverage_table,
 )
+from ped_pipeline.evaluation.displacement import (
+    constant_velocity,
+    displacement_errors,
+    displacement_markdown,
+    displacement_table,
+)
 from ped_pipeline.evaluation.method_table import MethodResources
+from ped_pipeline.evaluation.place_calibration import calibration_by_place, place_markdown
 from ped_pipeline.selection.engine import run_methods
-from ped_pipeline.selection.instances import build_instances
+from ped_pipeline.selection.instances import (
+    CHUNK_LENGTH,
+    build_instances,
+    instance_arrays,
+    observed_chunks,
+)
 from ped_pipeline.selection.oracle import label_chunks
 from ped_pipeline.selection.regions import intersection_regions, validate_regions
+from ped_pipeline.selection.physics import sets_velocity
 from ped_pipeline.selection.settings import RegionSettings
 from ped_pipeline.selection.summary import reachability_report, summary_steps
 
@@ -55,10 +68,13 @@ def label_history_chunks(chunks: pd.DataFrame, intersection_regions: dict) -> pd
     return labels
 
 
-def build_reachability_instances(tracks: pd.DataFrame, steps: int) -> pd.DataFrame:
+def build_reachability_instances(
+    tracks: pd.DataFrame, steps: int, chunk_length: int = CHUNK_LENGTH
+) -> pd.DataFrame:
     """Instances of every track (docs/method.md §8); the evaluation picks test and calibration ones.
-    ``steps``: ``reachability.steps`` (checked before the run by the parameter schema)."""
-    instances = build_instances(tracks, None, horizon=steps)
+    ``steps``: ``reachability.steps``, ``chunk_length``: ``chunking.chunk_length``, the observed
+    window (both checked before the run by the parameter schema)."""
+    instances = build_instances(tracks, None, chunk_length=chunk_length, horizon=steps)
     logger.info("instances: %d over %d tracks", len(instances), instances["track_id"].nunique())
     return instances
 
@@ -149,6 +165,16 @@ def calibrate_methods(
     return report.lambdas, report.summary, report.markdown, report.metrics, report.figure
 
 
+def _calibrated_rows(
+    reachable_sets: pd.DataFrame, calibration_sets: pd.DataFrame
+) -> tuple[pd.DataFrame, bool]:
+    """The rows the run's λ were made for, and whether each takes its fold's λ: the out-of-fold
+    ``reachable_sets`` (CV), or the test rows of ``calibration_sets`` (no CV, split conformal)."""
+    split = calibration_sets["split"] if "split" in calibration_sets.columns else None
+    per_fold = split is None or not (split == "test").any()
+    return (reachable_sets if per_fold else calibration_sets[split == "test"]), per_fold
+
+
 def equal_coverage_table_i(
     reachable_sets: pd.DataFrame,
     calibration_sets: pd.DataFrame,
@@ -160,9 +186,57 @@ def equal_coverage_table_i(
     out-of-fold ``reachable_sets`` (CV), or the test rows of ``calibration_sets`` (no CV: the
     sets the split conformal λ was made for)."""
     level = CalibrationSettings.from_params(calibration_parameters).table_level
-    split = calibration_sets["split"] if "split" in calibration_sets.columns else None
-    per_fold = split is None or not (split == "test").any()
-    rows = reachable_sets if per_fold else calibration_sets[split == "test"]
+    rows, per_fold = _calibrated_rows(reachable_sets, calibration_sets)
     step = int(rows["area_per_step"].map(len).max()) if len(rows) else 48
     table = equal_coverage_table(rows, calibration, level, step, per_fold=per_fold)
     return table, equal_coverage_markdown(table, step)
+
+
+def calibration_per_place(
+    reachable_sets: pd.DataFrame,
+    calibration_sets: pd.DataFrame,
+    calibration: pd.DataFrame,
+    calibration_parameters: dict,
+) -> tuple[pd.DataFrame, str]:
+    """Every method's calibrated coverage (with its interval over the place's tracks, λ fixed)
+    and mean area per place (intersection or scene) at each ``calibration.levels``, final step;
+    the rows as :func:`equal_coverage_table_i` takes them (docs/ethucy.md)."""
+    settings = CalibrationSettings.from_params(calibration_parameters)
+    rows, per_fold = _calibrated_rows(reachable_sets, calibration_sets)
+    step = int(rows["area_per_step"].map(len).max()) if len(rows) else 48
+    table = calibration_by_place(
+        rows,
+        calibration,
+        settings.levels,
+        step,
+        per_fold=per_fold,
+        resamples=settings.resamples,
+        interval=settings.interval,
+        seed=settings.seed,
+    )
+    markdown = place_markdown(table)
+    logger.info("calibration per place:\n%s", markdown)
+    return table, markdown
+
+
+def constant_velocity_errors(
+    reachable_sets: pd.DataFrame, method_resources: MethodResources
+) -> tuple[pd.DataFrame, str]:
+    """ADE / FDE per place of the constant-velocity forecast from p₀ with the physics bound's v₀
+    (``reachability.v0``), over the instances ``reachable_sets`` evaluated, and their unweighted
+    mean over the places (docs/ethucy.md)."""
+    settings = method_resources.settings
+    evaluated = method_resources.instances[
+        method_resources.instances["instance_id"].isin(reachable_sets["instance_id"])
+    ]
+    p0, _, truth = instance_arrays(evaluated)
+    chunk_values = observed_chunks(method_resources.chunks, evaluated["chunk_id"])
+    v0 = sets_velocity(evaluated, chunk_values, settings, settings.options.dt)
+    forecast = constant_velocity(p0, v0, truth.shape[1], settings.options.dt)
+    ade, fde = displacement_errors(forecast, truth)
+    table = displacement_table(
+        evaluated["intersection"].to_numpy(), evaluated["track_id"].to_numpy(), ade, fde
+    )
+    markdown = displacement_markdown(table, truth.shape[1], settings.options.dt)
+    logger.info("constant velocity (v0: %s):\n%s", settings.v0, markdown)
+    return table, markdown

@@ -1,6 +1,7 @@
 """reachability: regions → oracle labels; tracks → instances; method_resources (the registry adds
 its node) → reachable_sets → summary and calibration (without CV on calibration_sets, train-only
-history) → the equal-coverage Table I."""
+history) → the equal-coverage Table I, the calibration per place and the constant-velocity
+ADE / FDE per place."""
 
 from kedro.pipeline import Node, Pipeline
 
@@ -8,8 +9,10 @@ from .nodes import (
     build_intersection_regions,
     build_reachability_instances,
     calibrate_methods,
+    calibration_per_place,
     compute_calibration_sets,
     compute_reachable_sets,
+    constant_velocity_errors,
     equal_coverage_table_i,
     label_history_chunks,
     summarise_reachable_sets,
@@ -40,7 +43,7 @@ def create_pipeline(demo_regions: bool = False, **kwargs) -> Pipeline:
             ),
             Node(
                 build_reachability_instances,
-                inputs=["tracks", "params:reachability.steps"],
+                inputs=["tracks", "params:reachability.steps", "params:chunking.chunk_length"],
                 outputs="reachability_instances",
                 name="build_instances_node",
             ),
@@ -89,6 +92,18 @@ def create_pipeline(demo_regions: bool = False, **kwargs) -> Pipeline:
                 inputs=["reachable_sets", "calibration_sets", "calibration", "params:calibration"],
                 outputs=["table_i_calibrated", "table_i_calibrated_markdown"],
                 name="equal_coverage_table_i_node",
+            ),
+            Node(
+                calibration_per_place,
+                inputs=["reachable_sets", "calibration_sets", "calibration", "params:calibration"],
+                outputs=["calibration_by_place", "calibration_by_place_markdown"],
+                name="calibration_per_place_node",
+            ),
+            Node(
+                constant_velocity_errors,
+                inputs=["reachable_sets", "method_resources"],
+                outputs=["displacement_errors", "displacement_errors_markdown"],
+                name="constant_velocity_errors_node",
             ),
         ]
     )
