@@ -30,8 +30,8 @@ from ped_pipeline.selection.instances import (
     observed_chunks,
 )
 from ped_pipeline.selection.oracle import label_chunks
-from ped_pipeline.selection.regions import intersection_regions, validate_regions
 from ped_pipeline.selection.physics import sets_velocity
+from ped_pipeline.selection.regions import intersection_regions, validate_regions
 from ped_pipeline.selection.settings import RegionSettings
 from ped_pipeline.selection.summary import reachability_report, summary_steps
 
