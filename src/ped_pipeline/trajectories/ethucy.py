@@ -74,6 +74,7 @@ def parse_ethucy(
     )
     into, _ = _step_speeds(samples)
     grid_step = samples.groupby("raw_id", sort=False)["grid"].diff()
+    _check_grid_step(grid_step, settings, source.file)
     breaks = (grid_step > 1).to_numpy() | (into > settings.max_speed)
     samples["raw_id"] = split_at(samples, breaks)
     return _with_derivatives(samples, settings.dt), int(breaks.sum()), {}
@@ -96,6 +97,19 @@ def _on_grid(samples: pd.DataFrame, settings: IngestSettings, source: Source) ->
         off,
         f"frame not on the grid k·dt (frame_rate={settings.frame_rate:g}, dt={settings.dt:g})",
     )
+
+
+def _check_grid_step(grid_step: pd.Series, settings: IngestSettings, file: str) -> None:
+    """A pedestrian's rows are one grid step apart; if most are not, ``frame_rate`` or ``dt`` is
+    wrong (``frame_rate=2.5``, the annotation rate, for frame numbers of 25 fps video): every row
+    would be a track of its own."""
+    median = grid_step.median()
+    if np.isfinite(median) and median > 1:
+        raise SettingsError(
+            f"{file}: frame_rate={settings.frame_rate:g} and dt={settings.dt:g} put a pedestrian's "
+            f"consecutive rows {median:g} grid steps apart (median): set frame_rate to the frames "
+            "per second of the frame numbers (ETH/UCY: 25) and dt to the annotation period (0.4)"
+        )
 
 
 def _with_derivatives(samples: pd.DataFrame, dt: float) -> pd.DataFrame:
