@@ -61,3 +61,11 @@ def test_each_place_takes_its_folds_lambda():
     assert by.loc[("eth", "physics"), ["coverage_low", "coverage_high"]].tolist() == [0.0, 1.0]
     assert by.loc[("hotel", "physics"), ["coverage_low", "coverage_high"]].tolist() == [1.0, 1.0]
     assert "| hotel | raw_clusters | 2 / 2 | 50.0 [0.0, 100.0]; 0.20 |" in place_markdown(table)
+
+
+def test_nothing_calibrated_gives_an_empty_table():
+    empty = _lambdas().iloc[:0]
+    assert calibration_by_place(_rows(), empty, [0.9], 2, per_fold=True).empty
+    assert "nothing calibrated" in place_markdown(
+        calibration_by_place(_rows(), empty, [0.9], 2, per_fold=True)
+    )

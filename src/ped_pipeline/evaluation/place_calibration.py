@@ -49,16 +49,17 @@ def calibration_by_place(  # noqa: PLR0913 (the calibration's settings, by name)
     :func:`~.calibration.apply_calibration`. ``area_ratio_to_physics``: the method's mean
     calibrated area over the physics bound's at the same place and level.
     """
-    if reachable_sets.empty:
+    wanted = lambdas[
+        np.isclose(lambdas["level"].to_numpy(dtype=float)[:, None], list(levels)).any(axis=1)
+        & (lambdas["step"] == step).to_numpy()
+    ]
+    if reachable_sets.empty or wanted.empty:  # nothing calibrated (docs/calibration.md)
         return pd.DataFrame({c: pd.Series(dtype=object) for c in PLACE_COLUMNS})
     gauges = gauge_table(reachable_sets)
     gauges = gauges[gauges["step"] == step]
-    place_of = reachable_sets.drop_duplicates("instance_id").set_index("instance_id")[
-        "intersection"
-    ]
-    wanted = lambdas[np.isin(lambdas["level"], list(levels)) & (lambdas["step"] == step)]
+    place_of = reachable_sets.drop_duplicates("instance_id").set_index("instance_id")
     rows = apply_calibration(gauges, wanted, per_fold=per_fold)
-    rows["place"] = place_of.reindex(rows["instance_id"]).to_numpy()
+    rows["place"] = place_of["intersection"].reindex(rows["instance_id"]).to_numpy()
     rng = np.random.default_rng(seed)
     out = []
     for (place, method, level), group in rows.groupby(["place", "method", "level"], sort=True):
