@@ -1,0 +1,122 @@
+"""The ``ethucy`` environment's parameters end to end, in this process: synthetic files in ETH/UCY's
+raw format → data_processing's core → the reachability stage (SequentialRunner, in-memory catalog)
+with leave-one-scene-out. A ``kedro run --env=ethucy`` needs the encoder and cluster stages first,
+minutes on a shared machine, so it is not part of the tests (docs/ethucy.md gives the command)."""
+
+from __future__ import annotations
+
+import numpy as np
+from conftest import project_parameters
+from kedro.io import DataCatalog, MemoryDataset
+from kedro.runner import SequentialRunner
+
+from ped_pipeline.pipelines import method_resources
+from ped_pipeline.pipelines.reachability import create_pipeline
+from ped_pipeline.trajectories import (
+    ChunkingSettings,
+    IngestSettings,
+    chunk_tracks,
+    drop_stationary,
+    ingest_recordings,
+    split_tracks,
+)
+
+FILES = (
+    "biwi_eth",
+    "biwi_hotel",
+    "students001",
+    "students003",
+    "crowds_zara01",
+    "crowds_zara02",
+    "crowds_zara03",
+    "uni_examples",
+)
+# The environment's parameters as `kedro run --env=ethucy` resolves them (at import: reading them
+# imports MLflow, which starts a process once).
+PARAMS = project_parameters("ethucy", {})
+CLUSTER_INPUTS = (
+    "embeddings",
+    "raw_feature_standardiser",
+    "raw_cluster_index",
+    "transformer_cluster_index",
+)
+
+
+def _files() -> dict[str, str]:
+    """Four pedestrians per file, each walking straight at its own constant velocity for 24 rows
+    (9.6 s): one instance each (rows 0–7 observed, 8–19 predicted)."""
+    files = {}
+    for n, name in enumerate(FILES):
+        lines = []
+        for ped in range(1, 5):
+            velocity = np.array([np.cos(ped + n), np.sin(ped + n)]) * (0.8 + 0.1 * ped)
+            start = np.array([2.0 * ped, 1.0 + n])
+            for row in range(24):
+                x, y = start + velocity * 0.4 * row
+                lines.append(f"{10 * (row + 3 * ped)}\t{ped}.0\t{x:.6f}\t{y:.6f}")
+        files[name] = "\n".join(lines) + "\n"
+    return files
+
+
+class KeptDataset(MemoryDataset):
+    """A MemoryDataset the runner does not release, so the test can read every output."""
+
+    def _release(self) -> None:
+        pass
+
+
+def test_leave_one_scene_out_on_synthetic_files():
+    params = PARAMS
+    ingest = IngestSettings.from_params(
+        raw_format=params["raw_format"],
+        frame_rate=params["frame_rate"],
+        dt=params["dt"],
+        strict=params["strict"],
+        ingest=params["ingest"],
+    )
+    tracks, _, _ = ingest_recordings(
+        {name: (lambda t=text: t) for name, text in _files().items()},
+        ingest,
+        intersections=params["intersections"],
+        suffix=".txt",
+    )
+    tracks, _ = drop_stationary(tracks, "both", None)
+    chunking = ChunkingSettings.from_params(params["chunking"])
+    chunks, _ = chunk_tracks(tracks, chunking.chunk_length, chunking.min_chunk_length)
+    split = split_tracks(tracks, params["split"]["fractions"], params["split"]["seed"])
+    reachability = params["reachability"] | {"methods": ["physics"], "n_jobs": 1, "progress": False}
+    catalog = DataCatalog(
+        {
+            "tracks": MemoryDataset(tracks),
+            "chunks": MemoryDataset(chunks),
+            "track_split": MemoryDataset(split),
+            "params:intersections": MemoryDataset(params["intersections"]),
+            "params:raw_dir": MemoryDataset("unused"),
+            "params:reachability": MemoryDataset(reachability),
+            "params:reachability.steps": MemoryDataset(reachability["steps"]),
+            "params:reachability.regions": MemoryDataset(reachability["regions"]),
+            "params:chunking.chunk_length": MemoryDataset(chunking.chunk_length),
+            "params:dt": MemoryDataset(params["dt"]),
+            **{name: MemoryDataset("unused") for name in CLUSTER_INPUTS},
+            "params:cluster": MemoryDataset(params["cluster"]),
+            "params:train": MemoryDataset(params["train"]),
+            "params:evaluation": MemoryDataset(params["evaluation"]),
+            "params:calibration": MemoryDataset(params["calibration"] | {"resamples": 20}),
+        }
+    )
+    outputs = ("reachable_sets", "displacement_errors", "calibration_by_place")
+    for name in outputs:
+        catalog[name] = KeptDataset()
+    SequentialRunner().run(create_pipeline() + method_resources.create_pipeline(), catalog)
+    sets = catalog.load("reachable_sets")
+    scene_of_fold = sets.groupby("fold")["intersection"].unique().map(list).to_dict()
+    assert scene_of_fold == {0: ["eth"], 1: ["hotel"], 2: ["univ"], 3: ["zara1"], 4: ["zara2"]}
+    assert {len(g) for g in sets["gauge_per_step"]} == {12}  # 12 predicted frames
+    errors = catalog.load("displacement_errors")
+    assert errors["place"].tolist() == ["eth", "hotel", "univ", "zara1", "zara2", "mean of places"]
+    assert errors["instances"].tolist() == [4, 4, 8, 4, 4, 24]
+    # Straight walkers at constant velocity: the causal v₀ forecasts them exactly.
+    np.testing.assert_allclose(errors[["ade", "fde"]].to_numpy(dtype=float), 0.0, atol=1e-4)
+    places = catalog.load("calibration_by_place")
+    assert sorted(places["place"].unique()) == ["eth", "hotel", "univ", "zara1", "zara2"]
+    assert set(places["step"]) == {12}
