@@ -8,6 +8,7 @@ from pathlib import Path
 import pandas as pd
 from matplotlib.figure import Figure
 
+from ped_pipeline.constants import DT
 from ped_pipeline.evaluation.calibration import CalibrationSettings
 from ped_pipeline.evaluation.calibration_report import (
     calibration_report,
@@ -180,16 +181,17 @@ def equal_coverage_table_i(
     calibration_sets: pd.DataFrame,
     calibration: pd.DataFrame,
     calibration_parameters: dict,
+    dt: float = DT,
 ) -> tuple[pd.DataFrame, str]:
     """Table I's mean and median rows with every method calibrated to ``calibration.table_level``
     (final sets), with each row's coverage; as CSV and Markdown. The calibrated sets: the
     out-of-fold ``reachable_sets`` (CV), or the test rows of ``calibration_sets`` (no CV: the
-    sets the split conformal λ was made for)."""
+    sets the split conformal λ was made for). ``dt``: the sample period, for the title's time."""
     level = CalibrationSettings.from_params(calibration_parameters).table_level
     rows, per_fold = _calibrated_rows(reachable_sets, calibration_sets)
     step = int(rows["area_per_step"].map(len).max()) if len(rows) else 48
     table = equal_coverage_table(rows, calibration, level, step, per_fold=per_fold)
-    return table, equal_coverage_markdown(table, step)
+    return table, equal_coverage_markdown(table, step, dt)
 
 
 def calibration_per_place(

@@ -89,7 +89,13 @@ def create_pipeline(demo_regions: bool = False, **kwargs) -> Pipeline:
             ),
             Node(
                 equal_coverage_table_i,
-                inputs=["reachable_sets", "calibration_sets", "calibration", "params:calibration"],
+                inputs=[
+                    "reachable_sets",
+                    "calibration_sets",
+                    "calibration",
+                    "params:calibration",
+                    "params:dt",
+                ],
                 outputs=["table_i_calibrated", "table_i_calibrated_markdown"],
                 name="equal_coverage_table_i_node",
             ),
