@@ -584,3 +584,56 @@ tune_metrics:  # tune.best_objective, tune.trials_finished, tune.trials_failed o
   metadata:
     kedro-viz:
       layer: reporting
+
+# ---------------------------------------------------------------- replay (docs/predict.md, "Replay")
+# kedro run --pipelines=replay: one recording replayed through the predictor, tick by tick.
+replay_latency:  # one row per 10 Hz tick: pedestrians, predicted, short_past, wall_ms, cpu_ms, over_budget, ...
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: ped_pipeline.datasets.atomic.CSVDataset
+    filepath: ${globals:data_root}/08_reporting/replay/replay_latency.csv
+    save_args:
+      index: false
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+replay_summary:  # p50 / p95 / max latency, ticks over the budget, deadline fallbacks, what was replayed
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: ped_pipeline.datasets.atomic.JSONDataset
+    filepath: ${globals:data_root}/08_reporting/replay/replay_summary.json
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+replay_figure:  # the animation with a time slider; kedro viz previews it
+  type: plotly.JSONDataset
+  filepath: ${globals:data_root}/08_reporting/replay/replay_figure.json
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+replay_html:  # the same figure, standalone (plotly.js inlined)
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: plotly.HTMLDataset
+    filepath: ${globals:data_root}/08_reporting/replay/replay.html
+    save_args:
+      auto_play: false
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+replay_gif:  # one frame per tick, 10 frames per second
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: pillow.ImageDataset
+    filepath: ${globals:data_root}/08_reporting/replay/replay.gif
+    save_args:
+      save_all: true
+      duration: 100
+      loop: 0
+  metadata:
+    kedro-viz:
+      layer: reporting

@@ -1,7 +1,8 @@
 """ped_pipeline file for ensuring the package is executable
 as `ped-pipeline` and `python -m ped_pipeline`
 
-``ped-pipeline predict …`` is the predictor's command (docs/predict.md); anything else is
+``ped-pipeline predict …`` is the predictor's command and ``ped-pipeline replay …`` replays a
+recording through it (docs/predict.md); anything else is
 ``kedro run`` with the given arguments, as before.
 """
 
@@ -18,6 +19,10 @@ def main(*args, **kwargs) -> Any:
         from ped_pipeline.predict.cli import predict_command
 
         return predict_command.main(argv[1:], prog_name="ped-pipeline predict", **kwargs)
+    if argv[:1] == ["replay"]:
+        from ped_pipeline.predict.cli import replay_command
+
+        return replay_command.main(argv[1:], prog_name="ped-pipeline replay", **kwargs)
 
     from kedro.framework.cli.utils import find_run_command
     from kedro.framework.project import configure_project

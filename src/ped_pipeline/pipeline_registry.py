@@ -25,6 +25,7 @@ from ped_pipeline.pipelines import (
     method_resources,
     predictor,
     reachability,
+    replay,
     tianjin_scenarios,
     train,
     tune,
@@ -51,9 +52,11 @@ DEMO_ONLY: dict[str, Callable[..., Pipeline]] = {
 SCENARIOS: dict[str, Callable[..., Pipeline]] = {
     "tianjin_scenarios": tianjin_scenarios.create_pipeline,
 }
-# Pipelines that run only when named: the hyperparameter search (extra `ray`, docs/scale.md).
+# Pipelines that run only when named: the hyperparameter search (extra `ray`, docs/scale.md) and
+# the replay of a recording through a finished run's predictor (docs/predict.md, "Replay").
 ON_REQUEST: dict[str, Callable[..., Pipeline]] = {
     "tune": tune.create_pipeline,
+    "replay": replay.create_pipeline,
 }
 
 

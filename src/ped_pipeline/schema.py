@@ -22,6 +22,7 @@ from ped_pipeline.encoder.train import TrainSettings
 from ped_pipeline.evaluation.calibration import CalibrationSettings
 from ped_pipeline.evaluation.settings import EvaluationSettings
 from ped_pipeline.parameter_model import SECTION_CONFIG, key_tree
+from ped_pipeline.predict.replay import ReplaySettings
 from ped_pipeline.scale.search import TuneSettings
 from ped_pipeline.selection.settings import ReachabilitySettings, with_dt
 from ped_pipeline.trajectories import ChunkingSettings, IngestSettings
@@ -79,6 +80,7 @@ class Parameters(BaseModel):
     evaluation: EvaluationSettings = Field(default_factory=EvaluationSettings)
     calibration: CalibrationSettings = Field(default_factory=CalibrationSettings)
     tune: TuneSettings = Field(default_factory=TuneSettings)
+    replay: ReplaySettings = Field(default_factory=ReplaySettings)
 
     @model_validator(mode="before")
     @classmethod

@@ -159,3 +159,103 @@ def predict_command(  # noqa: PLR0913, PLR0917 (one argument per option)
             f"{len(observed)} pedestrian(s) × {len(predictions) // max(1, len(observed))} method(s), "
             f"{calibration}: {out}" + (f", {plot}" if plot else "")
         )
+
+
+@click.command(name="replay", context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--model", required=True, help="MLflow model URI or a predictor folder (as predict).")
+@click.option(
+    "--tracks",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="The recording: a SinD Ped_smoothed_tracks.csv or an xy file.",
+)
+@click.option(
+    "--from",
+    "start_s",
+    type=float,
+    default=None,
+    help="First tick (s; default: when a window first fills).",
+)
+@click.option(
+    "--to", "end_s", type=float, default=None, help="Last tick (s; default: 60 s after --from)."
+)
+@click.option(
+    "--realtime", is_flag=True, help="Pace the ticks at 10 Hz (default: as fast as possible)."
+)
+@click.option(
+    "--method",
+    "methods",
+    multiple=True,
+    help="Selection method (repeatable; default transformer_clusters).",
+)
+@click.option(
+    "--level", type=float, default=None, help="Calibration level (default: the run's lowest)."
+)
+@click.option(
+    "--intersection", default=None, help="The recording's intersection (default: from its folder)."
+)
+@click.option(
+    "--format",
+    "raw_format",
+    type=click.Choice(["sind", "xy"]),
+    default=None,
+    help="File format (default: from the header).",
+)
+@click.option(
+    "--frame-rate", type=float, default=10.0, show_default=True, help="xy files: frames per second."
+)
+@click.option(
+    "--threads",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="torch threads while replaying (1: one core, as the latency targets).",
+)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("replay"),
+    show_default=True,
+    help="Folder of the latency table, its summary, the plotly figure (JSON, HTML) and the GIF.",
+)
+def replay_command(  # noqa: PLR0913, PLR0917 (one argument per option)
+    model: str,
+    tracks: Path,
+    start_s: float | None,
+    end_s: float | None,
+    realtime: bool,
+    methods: tuple[str, ...],
+    level: float | None,
+    intersection: str | None,
+    raw_format: str | None,
+    frame_rate: float,
+    threads: int,
+    out: Path,
+) -> None:
+    """Predict every 10 Hz tick of the recording TRACKS, each pedestrian from its past only
+    (docs/predict.md, "Replay")."""
+    with one_line_errors():
+        from .replay import read_recording, replay_recording, resolve_intersection, write_replay
+
+        logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(message)s")
+        recording = read_recording(tracks, raw_format=raw_format, frame_rate=frame_rate)
+        predictor = load_predictor(model)
+        replay = replay_recording(
+            predictor,
+            recording,
+            intersection=resolve_intersection(predictor, tracks, intersection),
+            start_s=start_s,
+            end_s=end_s,
+            methods=list(methods) or None,
+            level=level,
+            realtime=realtime,
+            threads=threads,
+        )
+        write_replay(replay, out)
+        s = replay.summary()
+        click.echo(
+            f"{s['ticks']} ticks {s['from_s']:g}…{s['to_s']:g} s, up to {s['pedestrians_max']} "
+            f"pedestrians: wall p50 {s['wall_ms_p50']} / p95 {s['wall_ms_p95']} / max "
+            f"{s['wall_ms_max']} ms, {s['over_budget']} over {s['budget_ms']:g} ms, "
+            f"{s['deadline_fallbacks']} deadline fallbacks: {out}"
+        )
