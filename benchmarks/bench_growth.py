@@ -393,7 +393,16 @@ def main() -> int:
         synthetic_child(args.synthetic_part, args.n, args.dimension)
         return 0
     if args.replot:
-        figure(json.loads(args.output.read_text()), args.figure)
+        report = json.loads(args.output.read_text())
+        if args.synthetic_from is not None:
+            other = json.loads(args.synthetic_from.read_text())
+            report["synthetic"] = other["synthetic"]
+            report["synthetic_growth"] = other["synthetic_growth"]
+            report["synthetic_run"] = {
+                k: other.get(k) for k in ("when", "load_average_start", "load_average_end")
+            }
+            args.output.write_text(json.dumps(report, indent=2) + "\n")
+        figure(report, args.figure)
         return 0
 
     env = {
@@ -422,7 +431,7 @@ def main() -> int:
         args.output.parent.mkdir(parents=True, exist_ok=True)
         args.output.write_text(json.dumps(report, indent=2) + "\n")
 
-    for scale in (int(s) for s in args.scales.split(",")):
+    for scale in (int(s) for s in args.scales.split(",") if s):
         report["scales"].append(run_scale(scale, args.epochs, args.cap_s, env))
         report["growth"] = growth(report["scales"])
         write()
