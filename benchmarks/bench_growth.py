@@ -424,6 +424,7 @@ def main() -> int:
         "when": datetime.now(UTC).isoformat(timespec="seconds"),
         "load_average_start": os.getloadavg(),
         "scales": [],
+        "growth": {},
         "synthetic": [],
     }
 

@@ -25,7 +25,7 @@ LAYERS = {
     "reporting",
 }
 STAGES = ("data_processing", "train", "embed", "cluster", "reachability", "evaluation", "predictor")
-PIPELINES = {*STAGES, "demo_data", "demo_scoring", "demo", "tianjin_scenarios", "tune"}
+PIPELINES = {*STAGES, "demo_data", "demo_scoring", "demo", "tianjin_scenarios", "tune", "replay"}
 LAYER_ORDER = (
     "raw",
     "intermediate",

@@ -632,7 +632,9 @@ def replay_figure(replay: Replay) -> PlotlyFigure:
                     "steps": steps,
                     "x": 0.12,
                     "len": 0.88,
-                    "currentvalue": {"prefix": "t = ", "suffix": " s"},
+                    "currentvalue": {"prefix": "t = ", "suffix": " s", "font": {"color": "black"}},
+                    # a label per tick crowds the slider past a few seconds: the current one says it
+                    **({"font": {"color": "rgba(0, 0, 0, 0)"}} if len(steps) > 31 else {}),
                 }
             ],
         ),
