@@ -7,7 +7,7 @@
 recordings scaled alike, so that pedestrians per recording stay as in the default demo) in a fresh
 project copy, then each stage runs as its own ``kedro run --pipelines=<stage>`` in a child process
 of this script: data_processing, train (``--epochs`` epochs; one epoch's time is the median of
-``training_history``'s per-epoch seconds), embed, cluster, reachability (test split only, no CV:
+``training_history``'s per-epoch seconds), embed (train and embed at ``--threads`` torch threads), cluster, reachability (test split only, no CV:
 the default). Per stage: the wall time of ``session.run`` inside the child (no interpreter start or
 imports) and the child's peak resident memory (``wait4``'s ``ru_maxrss``), also less the memory it
 held before the run (imports, the session). A scale has ``--cap-s`` seconds for all its stages; a
@@ -219,13 +219,14 @@ def epoch_seconds(project: Path) -> float | None:
     return round(float(np.median(seconds)), 2) if seconds else None
 
 
-def run_scale(scale: int, epochs: int, cap_s: float, env: dict) -> dict:
+def run_scale(scale: int, epochs: int, cap_s: float, env: dict, threads: int) -> dict:
     project = Path(tempfile.mkdtemp(prefix=f"ped_pipeline_growth_{scale}x_"))
     copy_project(project)
     pedestrians = DEFAULT_PEDESTRIANS * scale
     params = (
         f"demo.n_pedestrians={pedestrians},demo.n_recordings={DEFAULT_RECORDINGS * scale},"
-        f"train.max_epochs={epochs},train.progress=false,reachability.progress=false"
+        f"train.max_epochs={epochs},train.progress=false,reachability.progress=false,"
+        f"train.num_threads={threads},embed.num_threads={threads}"
     )
     child_env = {**env, "MLFLOW_TRACKING_URI": f"sqlite:///{project / 'mlflow.db'}"}
     out: dict = {"scale": scale, "pedestrians": pedestrians, "params": params, "stages": {}}
@@ -369,6 +370,12 @@ def main() -> int:
     parser.add_argument("--scales", default="1,5,20", help="× the demo's pedestrians")
     parser.add_argument("--epochs", type=int, default=2)
     parser.add_argument("--cap-s", type=float, default=1200.0, help="seconds per scale")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="torch threads of train and embed (on a shared machine one is faster than two)",
+    )
     parser.add_argument("--synthetic", default="2000,10000,50000,200000", help="chunk counts")
     parser.add_argument("--synthetic-cap-s", type=float, default=900.0)
     parser.add_argument("--dimension", type=int, default=128, help="train.model.d_model")
@@ -417,6 +424,7 @@ def main() -> int:
         "benchmark": "cost growth of the whole chain (demo at several sizes) and of the cluster "
         "stage's parts on synthetic embeddings",
         "epochs": args.epochs,
+        "torch_threads": args.threads,
         "cap_s_per_scale": args.cap_s,
         "synthetic_cap_s": args.synthetic_cap_s,
         "cpu_count": os.cpu_count(),
@@ -433,7 +441,7 @@ def main() -> int:
         args.output.write_text(json.dumps(report, indent=2) + "\n")
 
     for scale in (int(s) for s in args.scales.split(",") if s):
-        report["scales"].append(run_scale(scale, args.epochs, args.cap_s, env))
+        report["scales"].append(run_scale(scale, args.epochs, args.cap_s, env, args.threads))
         report["growth"] = growth(report["scales"])
         write()
     sizes = [int(n) for n in args.synthetic.split(",") if n]
