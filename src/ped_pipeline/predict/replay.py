@@ -109,7 +109,7 @@ class Replay:
             (answered with the method's sets), ``short_past`` (less past than a window: not
             predicted by the one-at-a-time path), ``wall_ms``, ``cpu_ms``, ``over_budget``,
             ``deadline_fallbacks``, ``late_start_ms`` (paced only: how late the tick began).
-        frames: per tick, the visible pedestrians' past rows (``pedestrian t x y``).
+        frames: per tick, the visible pedestrians' past rows (``pedestrian t x y vx vy ax ay``).
         answers: per tick, the answers of :func:`_predict_tick`.
         settings: what was replayed (methods, level, span, pacing, budget).
     """
@@ -402,9 +402,9 @@ def _replay(
                 "wall_ms": wall_ms,
                 "cpu_ms": cpu_ms,
                 "over_budget": wall_ms > budget_ms,
-                # predict_frame's flag of a pedestrian not reached by its deadline
-                "deadline_fallbacks": sum(
-                    getattr(a, "frame_flag", None) == "deadline" for a in answer
+                # pedestrians predict_frame flags as not reached by its deadline
+                "deadline_fallbacks": len(
+                    {a.pedestrian for a in answer if getattr(a, "frame_flag", None) == "deadline"}
                 ),
                 "late_start_ms": late,
             }
