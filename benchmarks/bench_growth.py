@@ -254,15 +254,15 @@ def run_scale(scale: int, epochs: int, cap_s: float, env: dict, threads: int) ->
 
 
 def growth(scales: list[dict]) -> dict:
-    """Per stage: exponents of time and peak memory in the chunks (all finished scales; the two
-    largest)."""
+    """Per stage: exponents of time and of the memory a stage adds (peak less the memory before
+    its run) in the chunks (all finished scales; the two largest)."""
     out = {}
     for stage in (*STAGES, "epoch"):
         rows = [
             (
                 s["chunks"],
                 s["epoch_s"] if stage == "epoch" else s["stages"][stage].get("run_s"),
-                None if stage == "epoch" else s["stages"][stage].get("peak_mb"),
+                None if stage == "epoch" else s["stages"][stage].get("peak_over_start_mb"),
             )
             for s in scales
             if s.get("chunks")
@@ -404,11 +404,12 @@ def main() -> int:
         if args.synthetic_from is not None:
             other = json.loads(args.synthetic_from.read_text())
             report["synthetic"] = other["synthetic"]
-            report["synthetic_growth"] = other["synthetic_growth"]
+            report["synthetic_growth"] = synthetic_growth(other["synthetic"])
             report["synthetic_run"] = {
                 k: other.get(k) for k in ("when", "load_average_start", "load_average_end")
             }
-            args.output.write_text(json.dumps(report, indent=2) + "\n")
+        report["growth"] = growth(report["scales"])
+        args.output.write_text(json.dumps(report, indent=2) + "\n")
         figure(report, args.figure)
         return 0
 
