@@ -61,5 +61,6 @@ def test_windows_per_tick_match_the_definition() -> None:
 def test_a_span_outside_the_recording_is_refused_with_its_extent() -> None:
     timeline = _Timeline.of(recording())
     assert _span(timeline, None, None, 3.0) == (49, 78)  # 3 s after the first full window: 30 ticks
+    assert _span(timeline, 10.0, 500.0, 3.0) == (100, 119)  # clipped to the recording
     with pytest.raises(PredictInputError, match=r"holds no tick of the recording \(0.0…11.9 s\)"):
         _span(timeline, 500.0, None, 3.0)

@@ -266,7 +266,7 @@ def _span(timeline: _Timeline, start_s: float | None, end_s: float | None, span_
             f"replay span {start:g}…{end:g} s holds no tick of the recording "
             f"({lo * DT:.1f}…{hi * DT:.1f} s); give --from/--to within it"
         )
-    return first, last
+    return max(first, lo), min(last, hi)  # the recording's ticks only
 
 
 def resolve_intersection(predictor: Predictor, path: str | Path | None, given: str | None) -> str:
@@ -310,8 +310,8 @@ def replay_recording(
     Args:
         predictor: the run's predictor.
         intersection: where the recording was made (one of ``predictor.intersections``).
-        start_s, end_s: the span (s of the recording); None: from when a window first fills,
-            for ``span_s`` seconds.
+        start_s, end_s: the span (s of the recording; clipped to its ticks); None: from when a
+            window first fills, for ``span_s`` seconds.
         methods: as :meth:`Predictor.predict` (None: its default).
         level: a calibrated level; None: the run's lowest calibrated level (uncalibrated sets
             where the run has none).
