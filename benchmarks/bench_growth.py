@@ -311,53 +311,58 @@ def synthetic_growth(rows: list[dict]) -> dict:
 
 def figure(report: dict, path: Path) -> None:
     """Log–log time against chunks: each stage of the chain and each synthetic part, with n and
-    n² guides."""
+    n² guides; a run stopped by the cap is drawn as a lower bound (▲ at the time it had run)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ped_pipeline.plotting import log_axis_plain_labels
+
+    def lines(axes, series: dict[str, list[tuple[int, dict]]]) -> None:
+        for i, (label, rows) in enumerate(series.items()):
+            done = [(n, r["run_s"]) for n, r in rows if r.get("status") == "ok"]
+            capped = [(n, r["process_wall_s"]) for n, r in rows if r.get("status") == "capped"]
+            if done:
+                axes.plot(*zip(*done, strict=True), "o-", color=f"C{i}", label=label)
+            if capped:
+                axes.plot(*zip(*capped, strict=True), "^", color=f"C{i}", mfc="none", ms=9)
+                if done:
+                    axes.plot(
+                        [done[-1][0], capped[0][0]], [done[-1][1], capped[0][1]], ":", color=f"C{i}"
+                    )
+
     fig, (chain, parts) = plt.subplots(1, 2, figsize=(11, 4.4))
-    for stage in (*STAGES, "epoch"):
-        points = [
-            (s["chunks"], s["epoch_s"] if stage == "epoch" else s["stages"][stage].get("run_s"))
-            for s in report["scales"]
-            if s.get("chunks")
-            and (s["epoch_s"] if stage == "epoch" else s["stages"][stage].get("status") == "ok")
-        ]
-        if points:
-            x, y = zip(*points, strict=True)
-            label = "one training epoch" if stage == "epoch" else stage
-            chain.plot(x, y, "o-", label=label)
-    for part in SYNTHETIC_PARTS:
-        points = [
-            (r["n"], r["run_s"])
-            for r in report["synthetic"]
-            if r["part"] == part and r.get("status") == "ok"
-        ]
-        if points:
-            x, y = zip(*points, strict=True)
-            parts.plot(x, y, "o-", label=part)
-    for axes, title in (
-        (chain, "the chain, per stage"),
-        (parts, "the cluster stage's parts, synthetic embeddings"),
-    ):
+    scales = [s for s in report["scales"] if s.get("chunks")]
+    series = {stage: [(s["chunks"], s["stages"][stage]) for s in scales] for stage in STAGES}
+    series["one training epoch"] = [
+        (s["chunks"], {"status": "ok", "run_s": s["epoch_s"]}) for s in scales if s.get("epoch_s")
+    ]
+    lines(chain, series)
+    lines(
+        parts,
+        {
+            part: [(r["n"], r) for r in report["synthetic"] if r["part"] == part]
+            for part in SYNTHETIC_PARTS
+        },
+    )
+    titles = (
+        "the chain, per stage (demo 1×, 5×, 20×)",
+        "the cluster stage's parts, synthetic embeddings",
+    )
+    for axes, title in zip((chain, parts), titles, strict=True):
         axes.set_xscale("log")
         axes.set_yscale("log")
         lo, hi = axes.get_xlim()
         ylo, _ = axes.get_ylim()
         guide = np.geomspace(lo, hi, 10)
         for power, style in ((1, ":"), (2, "--")):
-            axes.plot(
-                guide,
-                ylo * 2 * (guide / lo) ** power,
-                "k" + style,
-                lw=0.8,
-                label=f"∝ n{'²' if power == 2 else ''}",
-            )
+            label = f"∝ n{'²' if power == 2 else ''}"
+            axes.plot(guide, ylo * 2 * (guide / lo) ** power, "k" + style, lw=0.8, label=label)
+        log_axis_plain_labels(axes.xaxis)
         axes.set_xlabel("chunks")
         axes.set_ylabel("seconds")
-        axes.set_title(title, fontsize=10)
+        axes.set_title(title + " (▲: stopped by the cap)", fontsize=9)
         axes.legend(fontsize=7)
         axes.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
@@ -384,7 +389,15 @@ def main() -> int:
     )
     parser.add_argument("--figure", type=Path, default=ROOT / "docs/figures/growth.png")
     parser.add_argument(
-        "--replot", action="store_true", help="only redraw the figure from --output"
+        "--replot",
+        action="store_true",
+        help="only recompute the exponents and redraw the figure from --output",
+    )
+    parser.add_argument(
+        "--synthetic-from",
+        type=Path,
+        default=None,
+        help="with --replot: take the synthetic rows from this JSON (a run with --scales '')",
     )
     # the children
     parser.add_argument("--stage", help=argparse.SUPPRESS)
