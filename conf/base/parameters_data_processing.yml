@@ -11,7 +11,12 @@ strict: false           # true: stop at the first bad row or file instead of qua
 intersections: {}
 
 ingest:
-  savgol_window: 7      # xy only: Savitzky–Golay window (samples) for velocities and accelerations
+  # causal: every track's vx, vy, ax, ay recomputed from its positions with samples ≤ t only (the
+  # least-squares slope over causal_window rows; docs/data.md "Kinematics"); dataset: SinD's own
+  # columns (smoothed, they look ~0.5 s ahead) and, for xy, the centred filter below (the paper's).
+  kinematics: causal
+  causal_window: 7      # rows of the causal slope: lag 0.3 s for the velocity, 0.6 s for the acceleration
+  savgol_window: 7      # xy with kinematics dataset: centred Savitzky–Golay window (samples)
   savgol_order: 2
   gap_factor: 1.5       # xy only: a frame step above gap_factor × the file's median step splits a track
   # Physical plausibility: a row beyond these is quarantined (the SinD sample peaks at 73 m, 7.4 m/s, 4.0 m/s²).

@@ -151,7 +151,8 @@ def test_nothing_valid_anywhere_is_a_clear_error():
         ingest({"A/bad": ""})
 
 
-def test_xy_format_resampled_differentiated_and_split_at_gap():
+@pytest.mark.parametrize("kinematics", ["causal", "dataset"])
+def test_xy_format_resampled_differentiated_and_split_at_gap(kinematics):
     # 2.5 frames per second; agent 7 walks 1.2 m/s along x, with a gap of 2 s after frame 20.
     frames = np.r_[0:21, 26:41]
     t = frames / 2.5
@@ -159,7 +160,7 @@ def test_xy_format_resampled_differentiated_and_split_at_gap():
         f"{f} 7 {1.2 * s:.6f} {0.5:.6f}" for f, s in zip(frames, t, strict=True)
     ]
     tracks, quarantine, report = ingest(
-        {"eth/seq": "\n".join(lines)}, raw_format="xy", frame_rate=2.5
+        {"eth/seq": "\n".join(lines)}, raw_format="xy", frame_rate=2.5, kinematics=kinematics
     )
     assert quarantine.empty
     assert report["recordings"]["eth/seq"]["gap_splits"] == 1
@@ -169,7 +170,9 @@ def test_xy_format_resampled_differentiated_and_split_at_gap():
     first = tracks[tracks["track_id"] == "eth/seq/7"]
     assert first["t"].iloc[0] == 0.0 and first["t"].iloc[-1] <= 8.0 + 1e-9
     np.testing.assert_allclose(first["x"], 1.2 * first["t"], atol=1e-9)
-    np.testing.assert_allclose(first["vx"], 1.2, atol=1e-6)
+    # causal: a track's first row has one position, so no velocity (0; docs/data.md "Kinematics")
+    moving = first.iloc[1:] if kinematics == "causal" else first
+    np.testing.assert_allclose(moving["vx"], 1.2, atol=1e-6)
     np.testing.assert_allclose(first[["vy", "ax", "ay"]], 0.0, atol=1e-6)
 
 
@@ -178,7 +181,8 @@ def test_xy_comma_separated_without_header():
     tracks, _, _ = ingest({"walk": text}, raw_format="xy", frame_rate=10)
     assert tracks["track_id"].unique().tolist() == ["walk/3"]
     assert len(tracks) == int(2.9 // DT) + 1  # the grid k·dt inside [0, 2.9] s
-    np.testing.assert_allclose(tracks["vy"], -2.0, rtol=1e-6)  # −0.2 m per frame at 10 frames/s
+    # −0.2 m per frame at 10 frames/s, from row 1 on (row 0 has no earlier position)
+    np.testing.assert_allclose(tracks["vy"].iloc[1:], -2.0, rtol=1e-6)
 
 
 def test_xy_with_too_few_columns_is_quarantined():

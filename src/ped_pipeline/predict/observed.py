@@ -5,8 +5,16 @@ Two inputs, each single or batched:
 * **samples**: the last 50 samples at 10 Hz (dt = 0.1001 s) with columns ``x y vx vy ax ay``
   (a table, or an array (50, 6) / (B, 50, 6)); more rows are allowed, the last 50 are used;
 * **raw positions**: ``x``, ``y`` and timestamps ``t`` (s), at any rate: resampled onto the dt grid
-  and differentiated by the project's own ingest (:func:`ped_pipeline.trajectories.ingest_recordings`,
-  the ``xy`` route), as every recording of a run is.
+  by the project's own ingest (:func:`ped_pipeline.trajectories.ingest_recordings`, the ``xy``
+  route), as every recording of a run is.
+
+Velocities and accelerations (``ingest.kinematics: causal``, the default): both routes derive them
+from the positions with the function the run's ingest used for every chunk
+(:func:`ped_pipeline.trajectories.kinematics.causal_features`, over every row given, then the last
+50 kept), so the query and the history agree; a samples request's own vx … ay are not used. With
+``dataset`` (a ``--env=paper`` run) the samples' columns are used as given. Given 50 +
+``causal_window`` − 1 rows or more, the features equal those of the same rows in a run's chunks;
+with exactly 50 the first rows use the start-of-track rule (docs/data.md, "Kinematics").
 
 Track files (SinD ``Ped_smoothed_tracks.csv`` or ``xy``) go through the same ingest
 (:func:`read_track_file`). Every problem is a :class:`PredictInputError` naming the pedestrian,
@@ -28,6 +36,7 @@ import pandas as pd
 from ped_pipeline.errors import UserError
 from ped_pipeline.selection.instances import CHUNK_LENGTH
 from ped_pipeline.trajectories import DT, FEATURES, IngestSettings, ingest_recordings
+from ped_pipeline.trajectories.kinematics import causal_features
 
 logger = logging.getLogger(__name__)
 
@@ -92,15 +101,31 @@ def _increasing(t: np.ndarray, who: str) -> None:
         )
 
 
+def observed_features(values: np.ndarray, settings: IngestSettings | None = None) -> np.ndarray:
+    """Samples (n, 6) ``x y vx vy ax ay`` at dt, oldest first, with vx … ay as the run's ingest
+    derives them: causally from x, y over all n rows (``kinematics: causal``), or as given."""
+    settings = settings or IngestSettings()
+    if settings.kinematics != "causal":
+        return values
+    positions = values[:, :2]
+    derived = causal_features(
+        positions, np.arange(len(values)), settings.dt, settings.causal_window
+    )
+    return np.hstack([positions, derived])
+
+
 def from_samples(
     samples: pd.DataFrame | np.ndarray | Mapping[str, Any],
     pedestrian: str = "0",
     intersection: str | None = None,
+    *,
+    settings: IngestSettings | None = None,
 ) -> Observed:
     """An observed chunk from samples at dt (columns ``x y vx vy ax ay``; the last 50 rows used).
 
     A ``t`` column, if given, must increase by dt (±10 %): samples at another rate go through
-    :func:`from_raw` instead.
+    :func:`from_raw` instead. vx … ay: :func:`observed_features` (``settings``: the run's ingest
+    options; default the project's, causal).
     """
     who = f"pedestrian {pedestrian}"
     if isinstance(samples, np.ndarray):
@@ -131,7 +156,9 @@ def from_samples(
                 f"{who}: samples {step:.4g} s apart, expected dt={DT} s (10 Hz); give raw x, y, t "
                 "without vx vy ax ay to have them resampled"
             )
-    return Observed(str(pedestrian), values[-OBSERVED:].copy(), intersection)
+    return Observed(
+        str(pedestrian), observed_features(values, settings)[-OBSERVED:].copy(), intersection
+    )
 
 
 def _numbers(table: pd.DataFrame, columns: Sequence[str], who: str) -> np.ndarray:
@@ -152,8 +179,9 @@ def from_raw(
 ) -> Observed:
     """An observed chunk from raw positions and timestamps (s) at any rate.
 
-    Resampled onto t = k·dt and differentiated (Savitzky–Golay) by the project's ingest, as an
-    ``xy`` recording is (``settings``: its ``ingest`` options; the frame rate is taken from ``t``).
+    Resampled onto t = k·dt and differentiated by the project's ingest, as an ``xy`` recording is
+    (``settings``: its ``ingest`` options, ``kinematics`` included; the frame rate is taken from
+    ``t``).
     Rows the ingest quarantines (implausible speeds) are logged; where it splits the track at a
     gap, the last part is used.
     """
@@ -248,12 +276,14 @@ def read_track_file(
     track_id: str | None = None,
     frame_rate: float = 10.0,
     intersection: str | None = None,
+    settings: IngestSettings | None = None,
 ) -> list[Observed]:
     """Every track of a SinD ``Ped_smoothed_tracks.csv`` or ``xy`` file with ≥ 50 samples, from
     its last 50 (``track_id``: only that one, an error if it is too short or absent).
 
-    The file goes through the project's ingest (docs/data.md) as a recording would; tracks too
-    short are logged with their counts.
+    The file goes through the project's ingest (docs/data.md) as a recording would (``settings``:
+    its ``ingest`` options, ``kinematics`` included; format and frame rate as given here); tracks
+    too short are logged with their counts.
     """
     file = Path(path)
     if not file.is_file():
@@ -261,7 +291,11 @@ def read_track_file(
     text = file.read_text(encoding="utf-8", errors="replace")
     header = next((line for line in text.splitlines() if line.strip()), "")
     fmt = raw_format or detect_format(header)
-    settings = IngestSettings(raw_format=fmt, frame_rate=10.0 if fmt == "sind" else frame_rate)
+    settings = replace(
+        settings or IngestSettings(),
+        raw_format=fmt,
+        frame_rate=10.0 if fmt == "sind" else frame_rate,
+    )
     tracks = _ingest({str(file): text}, settings)
     if track_id is not None:
         raw_ids = tracks["track_id"].str.split("/").str[-1].str.replace(r"~\d+$", "", regex=True)
@@ -276,13 +310,17 @@ def read_track_file(
     return _last_chunks(tracks, str(file), intersection)
 
 
-def as_observed(data: Any, intersection: str | None = None) -> list[Observed]:
+def as_observed(
+    data: Any, intersection: str | None = None, *, settings: IngestSettings | None = None
+) -> list[Observed]:
     """The predictor's inputs as a list of :class:`Observed`.
 
-    Accepts an :class:`Observed` or a list of them; an array (50, 6) or (B, 50, 6); a table of
-    samples (columns ``x y vx vy ax ay``, optional ``t``) or of raw positions (``x y t``), with an
-    optional ``pedestrian`` column (one pedestrian per value, rows in time order) and an optional
-    ``intersection`` column; or a mapping of columns (the JSON ``{"x": [...], ...}``).
+    Accepts an :class:`Observed` or a list of them (used as they are); an array (50, 6) or
+    (B, 50, 6); a table of samples (columns ``x y vx vy ax ay``, optional ``t``) or of raw
+    positions (``x y t``), with an optional ``pedestrian`` column (one pedestrian per value, rows in
+    time order) and an optional ``intersection`` column; or a mapping of columns (the JSON
+    ``{"x": [...], ...}``). ``settings``: the run's ingest options (default the project's: causal
+    velocities and accelerations, derived as the run's chunks were; module docstring).
     """
     if isinstance(data, Observed):
         return [data]
@@ -297,7 +335,9 @@ def as_observed(data: Any, intersection: str | None = None) -> list[Observed]:
                 f"expected an array (50, 6) or (B, 50, 6) of {' '.join(FEATURES)}, "
                 f"got shape {values.shape}"
             )
-        return [from_samples(v, str(i), intersection) for i, v in enumerate(values)]
+        return [
+            from_samples(v, str(i), intersection, settings=settings) for i, v in enumerate(values)
+        ]
     table = pd.DataFrame(data)
     if table.empty:
         raise PredictInputError("no observed samples given")
@@ -327,8 +367,9 @@ def as_observed(data: Any, intersection: str | None = None) -> list[Observed]:
                     _numbers(rows, ("t",), f"pedestrian {pedestrian}")[:, 0],
                     pedestrian,
                     where,
+                    settings=settings,
                 )
             )
         else:
-            out.append(from_samples(rows, pedestrian, where))
+            out.append(from_samples(rows, pedestrian, where, settings=settings))
     return out

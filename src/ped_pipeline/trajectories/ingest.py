@@ -1,8 +1,10 @@
 """Raw recordings → one table of samples, with every bad row or file quarantined, never lost.
 
 Two formats: SinD's ``Ped_smoothed_tracks.csv`` (positions, velocities and accelerations at
-dt = 0.1001 s) and plain ``xy`` text files (frame, agent id, x, y) that are resampled onto dt and
-differentiated with a Savitzky–Golay filter. Ids follow docs/method.md §8.
+dt = 0.1001 s) and plain ``xy`` text files (frame, agent id, x, y) that are resampled onto dt. Ids
+follow docs/method.md §8. With ``ingest.kinematics: causal`` (the default) every track's velocities
+and accelerations are then recomputed from its positions by :mod:`.kinematics` (only samples ≤ t);
+with ``dataset`` SinD's columns are kept and xy tracks get a centred Savitzky–Golay filter.
 
 Files are read line by line: every non-blank line after the header is one row, known by its line
 number in the file, and a bad row is quarantined alone; only an unusable header quarantines a whole
@@ -26,6 +28,7 @@ from pydantic import Field, SkipValidation
 from ped_pipeline.constants import DT  # re-exported as ped_pipeline.trajectories.DT
 from ped_pipeline.parameter_model import section
 
+from .kinematics import KINEMATICS, with_causal_kinematics
 from .quarantine import InputDataError, Quarantine, Source
 from .sind import parse_sind
 from .track_ids import intersection_of
@@ -77,11 +80,28 @@ class IngestSettings:
         SkipValidation[bool],
         Field(description="stop at the first bad row or file instead of quarantining it"),
     ] = False
+    kinematics: Annotated[
+        SkipValidation[str],
+        Field(
+            description="causal: every track's vx, vy, ax, ay recomputed from its positions with "
+            "samples ≤ t only (the slope over causal_window rows); dataset: SinD's columns as "
+            "given (they look ahead), xy a centred Savitzky–Golay filter (the paper's choice)"
+        ),
+    ] = "causal"
+    causal_window: Annotated[
+        SkipValidation[int],
+        Field(
+            description="kinematics causal: rows of the least-squares slope (velocity from "
+            "positions, acceleration from velocities); lag (W−1)/2 rows"
+        ),
+    ] = 7
     savgol_window: Annotated[
-        SkipValidation[int], Field(description="xy only: Savitzky–Golay window (samples)")
+        SkipValidation[int],
+        Field(description="xy with kinematics dataset: centred Savitzky–Golay window (samples)"),
     ] = 7
     savgol_order: Annotated[
-        SkipValidation[int], Field(description="xy only: Savitzky–Golay polynomial order")
+        SkipValidation[int],
+        Field(description="xy with kinematics dataset: Savitzky–Golay polynomial order"),
     ] = 2
     gap_factor: Annotated[
         SkipValidation[float],
@@ -108,6 +128,14 @@ class IngestSettings:
             raise SettingsError(f"raw_format={self.raw_format!r}: expected one of {RAW_FORMATS}")
         if not isinstance(self.strict, bool):
             raise SettingsError(f"strict={self.strict!r} must be true or false")
+        if self.kinematics not in KINEMATICS:
+            raise SettingsError(
+                f"ingest.kinematics={self.kinematics!r}: expected one of {KINEMATICS}"
+            )
+        if positive_integer("ingest.causal_window", self.causal_window) < 2:
+            raise SettingsError(
+                f"ingest.causal_window={self.causal_window} must be ≥ 2 (a slope needs 2 rows)"
+            )
         positive_number("frame_rate", self.frame_rate, "frames per second")
         positive_number("dt", self.dt, "s")
         positive_integer("ingest.savgol_window", self.savgol_window)
@@ -186,6 +214,8 @@ def ingest_recordings(
             "file_quarantined": source.whole_file,
             "dropped_tracks": sorted(ids.values()),
         }
+        if len(samples) and settings.kinematics == "causal":
+            samples = with_causal_kinematics(samples, settings.dt, settings.causal_window)
         if len(samples):
             samples = samples.assign(
                 intersection=intersection_of(recording, intersections),
@@ -228,6 +258,7 @@ def ingest_recordings(
     }
     report = {
         **totals,
+        "kinematics": settings.kinematics,
         "recordings_without_pedestrians": sorted(
             r
             for r, counts in per_recording.items()

@@ -1,5 +1,6 @@
 """Plain ``xy`` text files (frame, agent id, x, y): rows quarantined as SinD's are, tracks split at
-gaps and jumps, resampled onto the grid k·dt and differentiated with a Savitzky–Golay filter."""
+gaps and jumps, resampled onto the grid k·dt; velocities and accelerations by the ingest's causal
+filter (``ingest.kinematics: causal``) or, with ``dataset``, a centred Savitzky–Golay filter here."""
 
 from __future__ import annotations
 
@@ -53,8 +54,9 @@ def parse_xy(text: str, source: Source, settings: IngestSettings) -> tuple[pd.Da
 
     Each track is resampled onto the global grid t = k·dt by linear interpolation, split where its
     frame numbers jump by more than ``gap_factor`` times the file's median step or where it jumps
-    faster than ``max_speed``, and differentiated with a Savitzky–Golay filter for velocities and
-    accelerations. Returns the samples, the splits and the tracks too short to resample (id → rows).
+    faster than ``max_speed``; with ``kinematics: dataset`` differentiated with a centred
+    Savitzky–Golay filter (which uses the next rows), else the ingest derives vx … ay causally from
+    the positions returned. Returns the samples, the splits and the tracks too short to resample (id → rows).
     """
     lines, texts = numbered_lines(text)
     if not texts:
@@ -122,22 +124,10 @@ def _resample(samples: pd.DataFrame, settings: IngestSettings) -> tuple[pd.DataF
         grid = k * dt
         x = np.interp(grid, t, track["x"].to_numpy())
         y = np.interp(grid, t, track["y"].to_numpy())
-        vx, ax = _derivatives(x, dt, settings.savgol_window, settings.savgol_order)
-        vy, ay = _derivatives(y, dt, settings.savgol_window, settings.savgol_order)
-        parts.append(
-            pd.DataFrame(
-                {
-                    "track_id": track_id,
-                    "frame": k,
-                    "t": grid,
-                    "x": x,
-                    "y": y,
-                    "vx": vx,
-                    "vy": vy,
-                    "ax": ax,
-                    "ay": ay,
-                    "_rows": len(track),
-                }
-            )
-        )
+        part = {"track_id": track_id, "frame": k, "t": grid, "x": x, "y": y}
+        if settings.kinematics == "dataset":
+            vx, ax = _derivatives(x, dt, settings.savgol_window, settings.savgol_order)
+            vy, ay = _derivatives(y, dt, settings.savgol_window, settings.savgol_order)
+            part |= {"vx": vx, "vy": vy, "ax": ax, "ay": ay}
+        parts.append(pd.DataFrame(part | {"_rows": len(track)}))
     return (pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()), too_short
