@@ -22,7 +22,8 @@ from ped_pipeline.predict import (
     sets_geojson,
 )
 from ped_pipeline.reachability import Zonotope
-from ped_pipeline.trajectories import DT
+from ped_pipeline.trajectories import DT, IngestSettings
+from ped_pipeline.trajectories.kinematics import causal_features
 
 SIND_FILE = Path("Changchun/changchun_pudong_507_009/Ped_smoothed_tracks.csv")
 
@@ -34,11 +35,15 @@ def _walk(n: int = 60) -> pd.DataFrame:
     )
 
 
-def test_samples_keep_the_last_50_rows() -> None:
+@pytest.mark.parametrize("kinematics", ["causal", "dataset"])
+def test_samples_keep_the_last_50_rows(kinematics: str) -> None:
     walk = _walk(60)
-    observed = from_samples(walk, "p1", "Tianjin")
+    observed = from_samples(walk, "p1", "Tianjin", settings=IngestSettings(kinematics=kinematics))
     expected = walk[["x", "y", "vx", "vy", "ax", "ay"]].to_numpy()[-50:]
-    np.testing.assert_array_equal(observed.past, expected)
+    if kinematics == "dataset":  # the columns as given
+        np.testing.assert_array_equal(observed.past, expected)
+    else:  # derived from x, y over all 60 rows: the walk's exact velocity
+        np.testing.assert_allclose(observed.past, expected, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(observed.p0, expected[-1, :2])
     assert (observed.pedestrian, observed.intersection) == ("p1", "Tianjin")
 
@@ -74,7 +79,7 @@ def test_bad_inputs_name_the_problem(make, message: str) -> None:
 
 def test_raw_positions_are_resampled_and_differentiated_by_the_ingest() -> None:
     # 25 Hz samples of a walk at constant velocity (1.3, -0.4) m/s: on the 10 Hz grid the ingest's
-    # Savitzky–Golay velocities are exactly that velocity and the accelerations zero.
+    # causal velocities are exactly that velocity and the accelerations zero.
     t = 3.0 + np.arange(200) * 0.04
     observed = from_raw(1.3 * t, -0.4 * t, t, "r")
     grid = np.arange(np.ceil(t[0] / DT), np.floor(t[-1] / DT) + 1) * DT
@@ -89,7 +94,10 @@ def test_a_batch_table_gives_one_observed_per_pedestrian() -> None:
     assert [o.pedestrian for o in batch] == ["a", "b"]
     assert all(o.past.shape == (50, 6) for o in batch)
     stacked = as_observed(np.stack([o.past for o in batch]))
-    np.testing.assert_array_equal(stacked[1].past, batch[1].past)
+    np.testing.assert_array_equal(stacked[1].past[:, :2], batch[1].past[:, :2])
+    # 50 rows only: the first has no earlier position (v = 0, docs/data.md "Kinematics")
+    assert (stacked[1].past[0, 2:] == 0).all()
+    np.testing.assert_allclose(stacked[1].past[1:], batch[1].past[1:], rtol=0, atol=1e-9)
 
 
 def test_a_sind_file_gives_every_track_with_50_samples(sind_root: Path) -> None:
@@ -102,8 +110,14 @@ def test_a_sind_file_gives_every_track_with_50_samples(sind_root: Path) -> None:
     one = read_track_file(path, track_id=observed[0].pedestrian)
     assert len(one) == 1
     rows = raw[raw["track_id"] == observed[0].pedestrian].sort_values("frame_id")
+    xy = rows[["x", "y"]].to_numpy()
+    causal = causal_features(xy, np.arange(len(rows)), DT, IngestSettings().causal_window)
+    np.testing.assert_allclose(one[0].past, np.hstack([xy, causal])[-50:])
+    as_published = read_track_file(
+        path, track_id=observed[0].pedestrian, settings=IngestSettings(kinematics="dataset")
+    )
     np.testing.assert_allclose(
-        one[0].past, rows[["x", "y", "vx", "vy", "ax", "ay"]].to_numpy()[-50:]
+        as_published[0].past, rows[["x", "y", "vx", "vy", "ax", "ay"]].to_numpy()[-50:]
     )
     with pytest.raises(PredictInputError, match="no track 'nope'"):
         read_track_file(path, track_id="nope")

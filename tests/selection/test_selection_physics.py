@@ -49,7 +49,8 @@ def _cv(methods, **physics):
     )
 
 
-@pytest.mark.parametrize(("a_max", "inside", "area"), [(0.5, 382, 167.363), (0.25, 369, 51.271)])
+# docs/method.md §8 at the default causal v₀ (SinD's own vx, vy: 382 and 369, tests/reachability)
+@pytest.mark.parametrize(("a_max", "inside", "area"), [(0.5, 383, 167.363), (0.25, 365, 51.271)])
 def test_physics_bound_acceptance(a_max, inside, area):
     results = _cv(["physics"], a_max=a_max)
     assert len(results) == 386 and results["instance_id"].is_unique

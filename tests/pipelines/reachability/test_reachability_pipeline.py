@@ -179,7 +179,8 @@ def test_every_instance_served_by_every_method_or_a_recorded_fallback(cv_run):
         and results["inclusion_per_step"].map(len).eq(48).all()
     )
     phys = results[results["method"] == "physics"]
-    assert phys["included_final"].sum() == 382 and round(phys["final_area"].mean(), 3) == 167.363
+    # docs/method.md §8, causal v₀ (the default ingest.kinematics)
+    assert phys["included_final"].sum() == 383 and round(phys["final_area"].mean(), 3) == 167.363
 
 
 def test_gauge_per_step_is_inclusion_per_step_for_every_row(cv_run):
@@ -385,7 +386,7 @@ def test_regions_labels_and_summary(cv_run):
         row = summary["methods"][method]
         assert 0 < row["served_share"] <= 1 and 0 <= row["inclusion_4.8s"] <= 1
     metrics = cv_run["reachability_metrics"]
-    assert metrics["physics.inclusion_4.8s"]["value"] == pytest.approx(382 / 386)
+    assert metrics["physics.inclusion_4.8s"]["value"] == pytest.approx(383 / 386)
     assert "baseline.inclusion" not in metrics  # per step: in reachable_sets, not logged again
     assert "| Physics bound | 386 | 100.0 %" in cv_run["reachability_summary_markdown"]  # labels
 
