@@ -23,7 +23,7 @@ tune:
     reduction_factor: 2
   objective:                # calibrated-area objective (spaces beyond train.*)
     method: raw_clusters    # baseline | all_history | raw_clusters | transformer_clusters (one encoder per trial) | physics
-    coverage: 0.9           # calibrated to this coverage (cross-conformal over the inner folds), final step
+    coverage: 0.95          # calibrated to this coverage (cross-conformal over the inner folds), final step
     inner_folds: 3          # CV folds by track over the train + validation tracks
   ray:
     address: null           # null: start a local Ray (or join RAY_ADDRESS); "host:6379" / "auto": join that cluster

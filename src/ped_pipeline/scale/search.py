@@ -105,7 +105,7 @@ class ObjectiveSettings:
     method: Annotated[str, Field(description=f"one of {OBJECTIVE_METHODS}")] = "raw_clusters"
     coverage: Annotated[
         float, Field(description="calibrated to this coverage (cross-conformal), final step")
-    ] = 0.9
+    ] = 0.95
     inner_folds: Annotated[
         int, Field(description="CV folds by track over the train + validation tracks")
     ] = 3
