@@ -4,7 +4,7 @@ cluster:
   history_splits: [train, validation]  # docs/method.md §8: history = train + validation tracks
   hdbscan:  # passed unchanged to sklearn.cluster.HDBSCAN
     min_cluster_size: 5
-    min_samples: 30
+    min_samples: 10     # chosen on SinD train + validation tracks (docs/calibration.md "Settings chosen"); paper: 30
     metric: euclidean
     cluster_selection_method: eom
     cluster_selection_epsilon: 0.0

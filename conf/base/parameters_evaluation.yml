@@ -3,8 +3,8 @@
 evaluation:
   setting: defaults          # name of this configuration in figures and summaries
   cluster_methods:           # raw_clusters (non-encoded) and transformer_clusters
-    n_clusters: 1            # the k nearest clusters merged (paper: 1, the nearest)
-    rotation: none           # none (paper) | heading: chunks rotated to the pedestrian's heading (frame relative)
+    n_clusters: 2            # the k nearest clusters merged (chosen on SinD train + validation tracks (docs/calibration.md "Settings chosen"); paper: 1, the nearest)
+    rotation: heading        # heading: chunks rotated to the pedestrian's heading (frame relative; chosen, as n_clusters) | none (paper)
     location_filter: null    # null (paper) | [[..], [..]]: own-intersection chunks through <p0, G>
     heading_tolerance: null  # null (paper) | rad: chunk heading within this of the pedestrian's
     raw_space: standardised  # standardised (cluster stage) | raw_units (paper); fitted per fold in CV

@@ -2,7 +2,7 @@
 # (docs/selection.md), and the cluster methods (docs/evaluation.md).
 reachability:
   methods: [baseline, labeling, raw_clusters, transformer_clusters, physics]   # names of the method table (+ all_history) and physics
-  history: continuation   # continuation: the 50 rows after the matched chunk's end; matched: the paper
+  history: matched        # matched: the selected chunk itself (the paper; chosen on SinD train + validation tracks (docs/calibration.md "Settings chosen")); continuation: the 50 rows after its end
   steps: 48               # R_1..R_48 = 4.8 s ahead of p0
   intersections: null     # evaluate only these intersections' tracks (null: all)
   cv_folds: null          # null: test split only; F: F-fold cross-validation by track
@@ -11,8 +11,8 @@ reachability:
   backend: process        # process: a local process pool; ray: Ray tasks (extra `ray`, docs/scale.md)
   seed: 42                # fold assignment
   progress: true          # progress: a tqdm bar on a terminal, else a log line every 30 s
-  input_anchor: history   # history: chunks as recorded; pedestrian: inputs u_i[k] - u_i[0] + v0 (docs/calibration.md)
-  v0: measured            # v0 of the physics bound and the anchor: measured (column, smoothed) | causal (past positions only)
+  input_anchor: pedestrian  # pedestrian: inputs u_i[k] - u_i[0] + v0 (chosen on SinD train + validation tracks (docs/calibration.md "Settings chosen")); history: chunks as recorded (the paper)
+  v0: measured            # v0 of the physics bound and the anchor: measured (the tracks' column: causal with ingest.kinematics causal) | causal (backward difference of past positions)
   v0_rows: 8              # causal v0: backward difference over this many observed rows (0.8 s)
   baseline:
     zone_generators: null # polyline must pass through <p0, G>; null: options.x0_generators (paper)

@@ -2,6 +2,7 @@
 # frame (then every method uses only chunks of the pedestrian's own intersection).
 reachability:
   history: matched
+  input_anchor: history     # the chunks as recorded (base: pedestrian, chosen on SinD)
   # Evaluated intersections: the SinD sample's two with history, and the demo's. (Tianjin holds only
   # the held-out scenario tracks; in CV its tracks must not join the fold pool.)
   intersections: [Changchun, Chongqing, Demo]
