@@ -279,7 +279,7 @@ def test_kedro_run_cluster_on_sind(sind_in_process, project_copy, run_kedro):
         run.data.metrics["cluster_metrics.raw.n_clusters"]
         == report["raw"]["clusters"]["n_clusters"]
     )
-    assert run.data.params["cluster.hdbscan.min_samples"] == "30"
+    assert run.data.params["cluster.hdbscan.min_samples"] == "10"  # conf/base (chosen on SinD)
     artifacts = {a.path for a in client.list_artifacts(run.info.run_id)}
     assert {"cluster_report.json", "raw_pca.png", "transformer_pca.png"} <= artifacts
 
