@@ -273,9 +273,9 @@ def test_crafted_recordings_through_the_cli_lose_no_row(
     assert (quarantine["recording"] == "A/cars").sum() == 20
     assert sorted(report["ingest"]["recordings"]) == ["A/cars", "A/extra", "A/header_only", "A/odd"]
     assert report["ingest"]["recordings_without_pedestrians"] == ["A/cars", "A/header_only"]
-    assert report["dropped_tracks"] == {
-        "A/odd/P99": {"rows": 1, "reason": "shorter than chunking.min_chunk_length"}
-    }
+    # One row: no motion known, so its causal velocity is 0 (docs/data.md, "Kinematics") and the
+    # stationary filter drops it before chunking would.
+    assert report["dropped_tracks"] == {"A/odd/P99": {"rows": 1, "reason": "stationary"}}
     # rows in = rows kept (in chunks) + rows quarantined + rows in listed dropped tracks (and chunks)
     rows_in = sum(data_rows(lines) for lines in files.values())
     in_chunks = int((~chunks["is_padding"]).sum())
