@@ -155,14 +155,15 @@ def predict_command(  # noqa: PLR0913, PLR0917 (one argument per option)
         from .geojson import write_geojson
 
         logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(message)s")
+        predictor = load_predictor(model)
         observed = read_track_file(
             tracks,
             raw_format=raw_format,
             track_id=track_id,
             frame_rate=frame_rate,
             intersection=intersection,
+            settings=predictor.ingest,  # the run's kinematics
         )
-        predictor = load_predictor(model)
         # SinD's intersections share coordinates: a file below an intersection's folder is of it.
         where = intersection or next(
             (part for part in tracks.resolve().parts if part in predictor.intersections), None
@@ -265,8 +266,10 @@ def replay_command(  # noqa: PLR0913, PLR0917 (one argument per option)
         from .replay import read_recording, replay_recording, resolve_intersection, write_replay
 
         logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(message)s")
-        recording = read_recording(tracks, raw_format=raw_format, frame_rate=frame_rate)
         predictor = load_predictor(model)
+        recording = read_recording(
+            tracks, raw_format=raw_format, frame_rate=frame_rate, settings=predictor.ingest
+        )
         replay = replay_recording(
             predictor,
             recording,

@@ -269,6 +269,31 @@ def detect_format(header: str) -> str:
     return "sind" if {"track_id", "timestamp_ms"} <= names else "xy"
 
 
+def read_tracks(
+    path: str | Path,
+    *,
+    raw_format: str | None = None,
+    frame_rate: float = 10.0,
+    settings: IngestSettings | None = None,
+) -> pd.DataFrame:
+    """A SinD ``Ped_smoothed_tracks.csv`` or ``xy`` file through the project's ingest, as a run
+    reads a recording (``settings``: the run's ``ingest`` options, ``kinematics`` included; format
+    as given or detected from the header, frame rate as given): its tracks at dt (the columns of
+    ``tracks``)."""
+    file = Path(path)
+    if not file.is_file():
+        raise PredictInputError(f"{file}: no such file")
+    text = file.read_text(encoding="utf-8", errors="replace")
+    header = next((line for line in text.splitlines() if line.strip()), "")
+    fmt = raw_format or detect_format(header)
+    settings = replace(
+        settings or IngestSettings(),
+        raw_format=fmt,
+        frame_rate=10.0 if fmt == "sind" else frame_rate,
+    )
+    return _ingest({str(file): text}, settings)
+
+
 def read_track_file(
     path: str | Path,
     *,
@@ -286,17 +311,7 @@ def read_track_file(
     too short are logged with their counts.
     """
     file = Path(path)
-    if not file.is_file():
-        raise PredictInputError(f"{file}: no such file")
-    text = file.read_text(encoding="utf-8", errors="replace")
-    header = next((line for line in text.splitlines() if line.strip()), "")
-    fmt = raw_format or detect_format(header)
-    settings = replace(
-        settings or IngestSettings(),
-        raw_format=fmt,
-        frame_rate=10.0 if fmt == "sind" else frame_rate,
-    )
-    tracks = _ingest({str(file): text}, settings)
+    tracks = read_tracks(file, raw_format=raw_format, frame_rate=frame_rate, settings=settings)
     if track_id is not None:
         raw_ids = tracks["track_id"].str.split("/").str[-1].str.replace(r"~\d+$", "", regex=True)
         mine = tracks[raw_ids.eq(str(track_id)).to_numpy()]

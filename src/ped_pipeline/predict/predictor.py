@@ -46,7 +46,7 @@ from ped_pipeline.selection.methods import methods as method_table
 from ped_pipeline.selection.oracle import UNAVAILABLE, label_chunk_values
 from ped_pipeline.selection.regions import Regions
 from ped_pipeline.selection.settings import LABELING, PHYSICS, ReachabilityConfig
-from ped_pipeline.trajectories import FEATURES
+from ped_pipeline.trajectories import FEATURES, IngestSettings
 
 from .bundle import PredictorBundle, read_bundle
 from .observed import Observed, PredictInputError, as_observed
@@ -86,6 +86,9 @@ class Predictor:
             smallest calibrated mean area at ``level`` on its train + validation tracks), or
             :data:`DEFAULT_METHOD` for a folder that records none (``default_recorded`` False).
         default_choice: the table the choice was made from (method, level, mean_area, …), or None.
+        ingest: how the run derived its chunks' velocities and accelerations (``ingest``): the
+            query's are derived alike; a folder that records none was made from the dataset's
+            columns (``kinematics: dataset``).
     """
 
     context: FoldContext
@@ -104,6 +107,7 @@ class Predictor:
     default_method: str = DEFAULT_METHOD
     default_recorded: bool = False
     default_choice: pd.DataFrame | None = None
+    ingest: IngestSettings = field(default_factory=IngestSettings)
     _lambda_cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __deepcopy__(self, memo: dict) -> Predictor:
@@ -171,6 +175,10 @@ class Predictor:
             default_method=DEFAULT_METHOD if choice is None else str(choice["method"]),
             default_recorded=choice is not None,
             default_choice=None if choice is None else pd.DataFrame(choice["table"]),
+            # folders written before ``ingest.kinematics`` existed hold the dataset's columns
+            ingest=IngestSettings(
+                dt=config.options.dt, **(params.get("ingest") or {"kinematics": "dataset"})
+            ),
         )
 
     @classmethod
@@ -270,7 +278,7 @@ class Predictor:
             o
             if o.intersection is not None or intersection is None
             else replace(o, intersection=intersection)
-            for o in as_observed(observed, intersection)
+            for o in as_observed(observed, intersection, settings=self.ingest)
         ]
         names = self._methods(methods)
         lambdas, calibration = self._lambdas(names, level)

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import io
 import json
-import logging
 import math
 import os
 import time
@@ -33,9 +32,9 @@ import pandas as pd
 from pydantic import Field
 
 from ped_pipeline.parameter_model import section
-from ped_pipeline.trajectories import DT, FEATURES, IngestSettings, ingest_recordings
+from ped_pipeline.trajectories import DT, FEATURES, IngestSettings
 
-from .observed import OBSERVED, Observed, PredictInputError
+from .observed import OBSERVED, Observed, PredictInputError, read_tracks
 from .result import MethodPrediction
 
 if TYPE_CHECKING:
@@ -43,7 +42,6 @@ if TYPE_CHECKING:
 
     from .predictor import Predictor
 
-logger = logging.getLogger(__name__)
 
 BUDGET_MS = 100.0  # one tick at 10 Hz
 SHOWN_TIMES = (1.0, 2.0, 3.0, 4.8)  # s ahead: the sets drawn, the last one bold
@@ -150,24 +148,17 @@ class Replay:
 
 # ---------------------------------------------------------------------------- reading
 def read_recording(
-    path: str | Path, *, raw_format: str | None = None, frame_rate: float = 10.0
+    path: str | Path,
+    *,
+    raw_format: str | None = None,
+    frame_rate: float = 10.0,
+    settings: IngestSettings | None = None,
 ) -> pd.DataFrame:
-    """A SinD ``Ped_smoothed_tracks.csv`` or ``xy`` file through the project's ingest, as a
-    recording is read by a run: its tracks at dt (columns of ``tracks``)."""
-    from .observed import detect_format
-
-    file = Path(path)
-    if not file.is_file():
-        raise PredictInputError(f"{file}: no such file")
-    text = file.read_text(encoding="utf-8", errors="replace")
-    header = next((line for line in text.splitlines() if line.strip()), "")
-    fmt = raw_format or detect_format(header)
-    settings = IngestSettings(raw_format=fmt, frame_rate=10.0 if fmt == "sind" else frame_rate)
-    tracks, quarantine, _ = ingest_recordings({str(file): lambda: text}, settings, suffix="")
-    if len(quarantine):
-        logger.warning("%s: ingest quarantined %d row(s)", file, len(quarantine))
+    """A recording's tracks at dt, read as the run read its recordings (:func:`.observed.read_tracks`;
+    ``settings``: the predictor's ``ingest``)."""
+    tracks = read_tracks(path, raw_format=raw_format, frame_rate=frame_rate, settings=settings)
     if tracks.empty:
-        raise PredictInputError(f"{file}: no pedestrian track")
+        raise PredictInputError(f"{path}: no pedestrian track")
     return tracks
 
 

@@ -84,6 +84,7 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
     evaluation: dict,
     embed: dict,
     predict: dict,
+    ingest: dict,
     intersections: dict | None,
     dt: float,
 ) -> PredictorBundle:
@@ -96,6 +97,7 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
         "evaluation": evaluation,
         "embed": embed,
         "predict": predict,
+        "ingest": ingest,  # the query's features are derived as the chunks' were
         "intersections": sorted(intersections or {}),
     }
     resources = method_resources

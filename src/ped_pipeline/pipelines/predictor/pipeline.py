@@ -40,6 +40,7 @@ def create_pipeline(**kwargs) -> Pipeline:
                         "evaluation",
                         "embed",
                         "predict",
+                        "ingest",
                         "intersections",
                         "dt",
                     )
