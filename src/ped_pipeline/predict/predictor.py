@@ -374,16 +374,19 @@ class Predictor:
 
     def _lambdas_at(self, level: float) -> tuple[str, dict[str, np.ndarray]] | None:
         """The λ table's fold and λ_1 … λ_S of every method calibrated at ``level`` (None: not
-        a level of the table); read once per level (requests at the same level reuse it)."""
+        a level of the table); read once per level of the table (requests at the same level reuse
+        it; other levels are not kept, so the cache holds at most the table's levels)."""
         if level not in self._lambda_cache:
             table = self.lambdas[self.lambdas["fold"].astype(str).isin(PREDICTOR_FOLDS)]
             at = table[np.isclose(table["level"].to_numpy(dtype=float), level)]
+            if at.empty:
+                return None
             by_method = {
                 str(name): rows.sort_values("step")["lambda"].to_numpy(np.float64)[: self.steps]
                 for name, rows in at.groupby("method", sort=False)
                 if len(rows) >= self.steps
             }
-            self._lambda_cache[level] = None if at.empty else (str(at["fold"].iloc[0]), by_method)
+            self._lambda_cache[level] = (str(at["fold"].iloc[0]), by_method)
         return self._lambda_cache[level]
 
     def _intersection(self, obs: Observed) -> str:

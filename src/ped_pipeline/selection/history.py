@@ -143,9 +143,13 @@ class HistoryBank:
         )
 
     def of_intersection(self, intersection: str) -> np.ndarray:
-        """Positions of the chunks of ``intersection`` (cached)."""
+        """Positions of the chunks of ``intersection`` (cached for the bank's own intersections
+        only: a server asked about ever new names must not grow)."""
         if intersection not in self._by_intersection:
-            self._by_intersection[intersection] = np.flatnonzero(self.intersection == intersection)
+            found = np.flatnonzero(self.intersection == intersection)
+            if not len(found):
+                return found
+            self._by_intersection[intersection] = found
         return self._by_intersection[intersection]
 
     def history(self, index: np.ndarray, mode: str) -> tuple[np.ndarray, int]:
