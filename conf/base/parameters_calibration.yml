@@ -7,3 +7,4 @@ calibration:
   resamples: 1000              # bootstrap resamples of tracks for the intervals
   interval: 0.90               # nominal coverage of those intervals
   seed: 42                     # resampling seed
+  target: per_step             # per_step: λ_k per step (coverage at each step); whole_path: one λ from each instance's largest gauge over the steps (coverage of the whole path)

@@ -1,6 +1,6 @@
-"""The track bootstrap of the calibration summary (docs/calibration.md): coverage and calibrated
-area pooled over folds, with intervals from resampling tracks (a track = the base pedestrian with
-all its ``~n`` parts), λ re-calibrated on every resample."""
+"""The track bootstrap of the calibration summary (docs/calibration.md): coverage, coverage of the
+path and calibrated area pooled over folds, with intervals from resampling tracks (a track = the
+base pedestrian with all its ``~n`` parts), λ re-calibrated on every resample."""
 
 from __future__ import annotations
 
@@ -10,7 +10,15 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from .calibration import RANK_SLACK, calibrate, checked_gauges
+from .calibration import (
+    PER_STEP,
+    RANK_SLACK,
+    calibrate,
+    checked_gauges,
+    checked_target,
+    path_coverage,
+    path_gauge_table,
+)
 
 REFERENCE = "physics"  # the method every area ratio divides by
 SUMMARY_COLUMNS = (
@@ -30,6 +38,9 @@ SUMMARY_COLUMNS = (
     "area_ratio_to_physics",
     "area_ratio_low",
     "area_ratio_high",
+    "path_coverage",
+    "path_coverage_low",
+    "path_coverage_high",
 )
 
 
@@ -43,13 +54,17 @@ def calibration_summary(
     interval: float = 0.90,
     seed: int = 42,
     interval_steps: Sequence[int] | None = None,
+    target: str = PER_STEP,
 ) -> pd.DataFrame:
     """One row per method × level × step, pooled over folds (:data:`SUMMARY_COLUMNS`).
 
     Calibrated as :func:`calibrate` does (cross-conformal over the folds of ``gauges``, or split
-    conformal from ``calibration``). ``n``: calibrated instances, ``tracks``: their base
-    pedestrians, ``calibratable``: no λ = ∞; coverage, mean and median calibrated area, and the
-    ratio of the mean area to ``reference``'s at the same level and step.
+    conformal from ``calibration``; λ per step or, ``target`` ``whole_path``, one λ for the
+    path). ``n``: calibrated instances, ``tracks``: their base pedestrians, ``calibratable``: no
+    λ = ∞; coverage, mean and median calibrated area, the ratio of the mean area to
+    ``reference``'s at the same level and step, and ``path_coverage``: the share of instances
+    inside at every step 1 … k (:func:`~.calibration.path_coverage`; at the last step the whole
+    path).
 
     The ``interval`` (90 %) bounds of coverage, mean area and ratio are percentiles over
     ``resamples`` bootstrap resamples of tracks (seeded): each resample draws the tracks with
@@ -61,7 +76,8 @@ def calibration_summary(
     """
     gauges = checked_gauges(gauges)
     calibration = None if calibration is None else checked_gauges(calibration)
-    _, rows = calibrate(gauges, levels, calibration=calibration)
+    checked_target(target)
+    _, rows = calibrate(gauges, levels, calibration=calibration, target=target)
     groups = rows.groupby(["method", "level", "step"], sort=False)
     keys = pd.DataFrame(list(groups.groups), columns=["method", "level", "step"])
     point = groups.agg(
@@ -72,6 +88,7 @@ def calibration_summary(
         median_area=("calibrated_area", "median"),
         infinite=("lambda", lambda v: bool(np.isinf(v).any())),
     ).reset_index(drop=True)
+    path_point = keys.merge(path_coverage(rows), on=["method", "level", "step"], how="left")
     ref = _reference_index(keys, reference)
     rng = np.random.default_rng(seed)
     test_weights = _track_weights(gauges["base_track"], resamples, rng)
@@ -80,16 +97,20 @@ def calibration_summary(
     )
     coverage_b = np.full((resamples, len(keys)), np.nan)
     area_b = np.full((resamples, len(keys)), np.nan)
+    path_b = np.full((resamples, len(keys)), np.nan)
     column = {key: i for i, key in enumerate(keys.itertuples(index=False, name=None))}
+    # λ comes from the calibration gauges: per step, or each instance's path gauge at every step.
+    source = gauges if calibration is None else calibration
+    lambda_source = source if target == PER_STEP else path_gauge_table(source)
     resampled = gauges if interval_steps is None else gauges[gauges["step"].isin(interval_steps)]
     for (method, step), test in resampled.groupby(["method", "step"], sort=False):
+        cal = lambda_source[(lambda_source["method"] == method) & (lambda_source["step"] == step)]
         if calibration is None:
             parts = [
-                (test[test["fold"] != f], test_weights, test[test["fold"] == f], test_weights)
+                (cal[cal["fold"] != f], test_weights, test[test["fold"] == f], test_weights)
                 for f in np.unique(test["fold"])
             ]
         else:
-            cal = calibration[(calibration["method"] == method) & (calibration["step"] == step)]
             parts = [(cal, cal_weights, test, test_weights)]
         covered, count, area = _resampled_calibration(parts, levels)
         for j, level in enumerate(levels):
@@ -97,6 +118,21 @@ def calibration_summary(
             with np.errstate(invalid="ignore", divide="ignore"):
                 coverage_b[:, at] = covered[j] / count
                 area_b[:, at] = area[j] / count
+    report_steps = sorted(resampled["step"].unique())
+    for method, test in gauges.groupby("method", sort=False):
+        steps, covered, count = _resampled_path_coverage(
+            lambda_source[lambda_source["method"] == method],
+            test_weights if calibration is None else cal_weights,
+            test,
+            test_weights,
+            levels=levels,
+            report_steps=report_steps,
+            cross=calibration is None,
+        )
+        for j, level in enumerate(levels):
+            for i, step in enumerate(steps):
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    path_b[:, column[(method, float(level), int(step))]] = covered[j, :, i] / count
     tail = 100 * (1 - interval) / 2
 
     def bounds(b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -109,6 +145,7 @@ def calibration_summary(
     cov_lo, cov_hi = bounds(coverage_b)
     area_lo, area_hi = bounds(area_b)
     ratio_lo, ratio_hi = bounds(_ratio(area_b, ref))
+    path_lo, path_hi = bounds(path_b)
     summary = keys.assign(
         n=point["n"].to_numpy(np.int64),
         tracks=point["tracks"].to_numpy(np.int64),
@@ -123,6 +160,9 @@ def calibration_summary(
         area_ratio_to_physics=_ratio(point["mean_area"].to_numpy(), ref),
         area_ratio_low=ratio_lo,
         area_ratio_high=ratio_hi,
+        path_coverage=path_point["path_coverage"].to_numpy(),
+        path_coverage_low=path_lo,
+        path_coverage_high=path_hi,
     )
     return summary[list(SUMMARY_COLUMNS)]
 
@@ -143,24 +183,39 @@ def _weights_of(rows: pd.DataFrame, weights: tuple[pd.Index, np.ndarray]) -> np.
     return counts[:, tracks.get_indexer(rows["base_track"])]
 
 
+def _resampled_lambdas(
+    gauges: np.ndarray, weights: np.ndarray, levels: Sequence[float]
+) -> np.ndarray:
+    """λ (levels, resamples) of weighted calibration gauges (n,) with weights (resamples, n): a
+    resample repeats each instance as often as its track was drawn, so λ is the smallest gauge
+    whose cumulative weight in gauge order reaches ⌈(n_b + 1)q⌉ (n_b the resample's weight), ∞
+    beyond n_b."""
+    order = np.argsort(gauges, kind="stable")
+    g_cal = gauges[order]
+    cum_cal = np.cumsum(weights[:, order], axis=1)  # (B, n)
+    n_cal = cum_cal[:, -1] if g_cal.size else np.zeros(len(weights))
+    lambdas = np.full((len(levels), len(weights)), np.inf)
+    for j, level in enumerate(levels):
+        rank = np.ceil((n_cal + 1) * level - RANK_SLACK)
+        ok = rank <= n_cal
+        if g_cal.size:
+            lambdas[j] = np.where(ok, g_cal[np.argmax(cum_cal >= rank[:, None], axis=1)], np.inf)
+    return lambdas
+
+
 def _resampled_calibration(
     parts: list[tuple[pd.DataFrame, tuple, pd.DataFrame, tuple]], levels: Sequence[float]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Weighted conformal calibration on every bootstrap resample at once, for one method and step.
 
     ``parts``: (calibration rows, their :func:`_track_weights`, calibrated rows, theirs) per
-    fold. A resample repeats each track's instances as often as the track was drawn, so λ is the
-    smallest gauge whose cumulative weight in gauge order reaches ⌈(n_b + 1)q⌉ (n_b the resample's
-    calibration size), ∞ beyond n_b. Returns the covered weight and the calibrated area sum, each
-    (levels, resamples), and the calibrated weight (resamples,), summed over the parts.
+    fold; λ per resample as :func:`_resampled_lambdas`. Returns the covered weight and the
+    calibrated area sum, each (levels, resamples), and the calibrated weight (resamples,), summed
+    over the parts.
     """
     covered = area = count = 0.0
     for cal, cal_w, test, test_w in parts:
-        order = np.argsort(cal["gauge"].to_numpy(), kind="stable")
-        g_cal = cal["gauge"].to_numpy()[order]
-        w_cal = _weights_of(cal, cal_w)[:, order]
-        cum_cal = np.cumsum(w_cal, axis=1)  # (B, n_cal)
-        n_cal = cum_cal[:, -1]
+        lambdas = _resampled_lambdas(cal["gauge"].to_numpy(), _weights_of(cal, cal_w), levels)
         order = np.argsort(test["gauge"].to_numpy(), kind="stable")
         g_test = test["gauge"].to_numpy()[order]
         w_test = _weights_of(test, test_w)[:, order]
@@ -169,10 +224,7 @@ def _resampled_calibration(
         area_sum = w_test @ test["area"].to_numpy()[order]
         rows = np.arange(len(w_test))
         part_covered, part_area = [], []
-        for level in levels:
-            rank = np.ceil((n_cal + 1) * level - RANK_SLACK)
-            ok = rank <= n_cal
-            lam = np.where(ok, g_cal[np.argmax(cum_cal >= rank[:, None], axis=1)], np.inf)
+        for lam in lambdas:
             inside = np.searchsorted(g_test, lam, side="right")
             part_covered.append(cum_test[rows, inside])
             with np.errstate(invalid="ignore"):  # an undrawn fold (no area) adds 0, not ∞·0
@@ -181,6 +233,70 @@ def _resampled_calibration(
         area = area + np.array(part_area)
         count = count + n_test
     return covered, count, area
+
+
+def _wide(rows: pd.DataFrame, weights: tuple[pd.Index, np.ndarray]):
+    """One method's rows as (gauges (N, S), weights (N, resamples) as int32, folds (N,), steps),
+    instances in a fixed order."""
+    table = rows.pivot(index="instance_id", columns="step", values="gauge")
+    first = rows.drop_duplicates("instance_id").set_index("instance_id").reindex(table.index)
+    counts = np.ascontiguousarray(_weights_of(first, weights).T.astype(np.int32))
+    return table.to_numpy(), counts, first["fold"].to_numpy(), table.columns.to_numpy()
+
+
+def _weighted_below(cal: np.ndarray, cal_weights: np.ndarray, test: np.ndarray) -> np.ndarray:
+    """(m, resamples): the weight of the calibration gauges ``cal`` (n,) strictly below each
+    ``test`` gauge (m,), on every resample (``cal_weights`` (n, resamples))."""
+    order = np.argsort(cal, kind="stable")
+    cum = np.zeros((len(cal) + 1, cal_weights.shape[1]), dtype=cal_weights.dtype)
+    np.cumsum(cal_weights[order], axis=0, out=cum[1:])
+    return cum[np.searchsorted(cal[order], test, side="left")]
+
+
+def _resampled_path_coverage(
+    cal: pd.DataFrame,
+    cal_weights: tuple[pd.Index, np.ndarray],
+    test: pd.DataFrame,
+    test_weights: tuple[pd.Index, np.ndarray],
+    *,
+    levels: Sequence[float],
+    report_steps: Sequence[int],
+    cross: bool,
+) -> tuple[list[int], np.ndarray, np.ndarray]:
+    """The weighted count of ``test`` instances inside at every step 1 … k on every bootstrap
+    resample, for one method, λ_k re-calibrated per step and resample on the ``cal`` gauges
+    (``cross``: each fold on the other folds' rows of ``cal``, the same instances as ``test``).
+
+    Without computing λ: with the resample's calibration weight n_b and r = ⌈(n_b + 1)q⌉, a gauge g
+    is ≤ the r-th smallest calibration gauge iff the weight of calibration gauges strictly below g
+    is < r (λ = ∞ when r > n_b included); r does not depend on the step, so an instance is inside
+    at steps 1 … k iff the largest of those weights over the steps is < r. Under cross-conformal
+    the weight below g is that of all instances less that of g's own fold. Returns the report
+    steps, the covered weight (levels, resamples, report steps) and the calibrated weight
+    (resamples,).
+    """
+    g_test, w_test, f_test, steps = _wide(test, test_weights)
+    g_cal, w_cal, f_cal, _ = _wide(cal, cal_weights)
+    at = [int(k) for k in steps if k in set(report_steps)]
+    folds = np.unique(f_test) if cross else np.array([0])
+    own = [np.flatnonzero(f_test == f) for f in folds]
+    n_cal = w_cal.sum(axis=0)  # (B,)
+    if cross:  # per fold: all calibration weight less the fold's own, then per test instance
+        n_cal = n_cal[None, :] - np.stack([w_cal[f_cal == f].sum(axis=0) for f in folds])
+        n_cal = n_cal[np.searchsorted(folds, f_test)]
+    ranks = [np.ceil((n_cal + 1) * level - RANK_SLACK) for level in levels]
+    most_below = np.zeros_like(w_test)  # the largest weight below over the steps so far
+    covered = np.zeros((len(levels), w_test.shape[1], len(at)))
+    for k, step in enumerate(steps[: np.searchsorted(steps, max(at, default=0), "right")]):
+        below = _weighted_below(g_cal[:, k], w_cal, g_test[:, k])
+        if cross:
+            for rows in own:
+                below[rows] -= _weighted_below(g_cal[rows, k], w_cal[rows], g_test[rows, k])
+        np.maximum(most_below, below, out=most_below)
+        if step in at:
+            for j, rank in enumerate(ranks):
+                covered[j, :, at.index(step)] = ((most_below < rank) * w_test).sum(axis=0)
+    return at, covered, w_test.sum(axis=0, dtype=np.float64)
 
 
 def _reference_index(keys: pd.DataFrame, reference: str) -> np.ndarray:

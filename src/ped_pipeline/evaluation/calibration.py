@@ -10,6 +10,10 @@ instance exchangeable with them (split conformal); λ = ∞ ("not calibratable")
   tracks' instances; fold ``validation``).
 * :func:`cross_conformal`: with CV folds by track, fold f's λ from the other folds' gauges, and
   fold ``all`` from all N out-of-fold gauges (for new pedestrians).
+* ``target``: ``per_step`` (default) calibrates λ_k per step, so coverage holds at each step;
+  ``whole_path`` calibrates one λ for the whole path from each instance's *path gauge*, its
+  largest gauge over the steps (:func:`path_gauges`), and applies it to every step, so the share
+  of instances inside at all steps is what is targeted.
 * :func:`calibrate` applies either. Built on it: :mod:`.bootstrap` (the summary pooled over folds
   with intervals from resampling tracks) and :mod:`.calibration_report` (Markdown, the
   coverage-area figure, the report of the reachability stage, Table I at equal coverage).
@@ -36,6 +40,9 @@ PREDICTOR_FOLDS = (ALL_FOLDS, SPLIT_FOLD)  # the λ rows a predictor applies (do
 GAUGE_COLUMNS = ("instance_id", "track_id", "base_track", "fold", "method", "step", "gauge", "area")
 LAMBDA_COLUMNS = ("method", "level", "step", "fold", "n", "rank", "lambda")
 RANK_SLACK = 1e-9  # ⌈(n+1)q⌉ of a product that should be an integer, despite round-off
+PER_STEP = "per_step"  # λ_k per step: the truth inside at each step k with probability ≥ q
+WHOLE_PATH = "whole_path"  # one λ: the truth inside at every step with probability ≥ q
+TARGETS = (PER_STEP, WHOLE_PATH)
 
 
 # ---------------------------------------------------------------------------------- settings
@@ -55,8 +62,17 @@ class CalibrationSettings:
     ] = 1000
     interval: Annotated[float, Field(description="nominal coverage of those intervals")] = 0.90
     seed: Annotated[int, Field(description="resampling seed")] = 42
+    target: Annotated[
+        str,
+        Field(
+            description="per_step: λ_k per step, coverage targeted at each step; whole_path: one λ "
+            "from each instance's largest gauge over the steps, applied to every step, the share "
+            "of paths inside at all steps targeted"
+        ),
+    ] = PER_STEP
 
     def __post_init__(self) -> None:
+        checked_target(self.target)
         for q in (*self.levels, self.table_level, self.interval):
             if not 0.0 < q < 1.0:
                 raise ValueError(f"calibration levels must lie in (0, 1), got {q}")
@@ -145,8 +161,26 @@ def conformal_lambda(gauges: np.ndarray, level: float) -> np.ndarray:
     return np.partition(g, rank - 1, axis=0)[rank - 1]
 
 
-def _gauge_matrices(gauges: pd.DataFrame):
-    """Per method: (instance folds (N,), steps (S,), gauges (N, S)), instances in a fixed order."""
+def path_gauge_table(gauges: pd.DataFrame) -> pd.DataFrame:
+    """The gauge table with every gauge replaced by its instance's *path gauge*, its largest
+    gauge over the steps: the smallest common scale of all its sets that keeps the whole path
+    inside (the calibration gauge of the :data:`WHOLE_PATH` target)."""
+    largest = gauges.groupby(["method", "instance_id"], sort=False)["gauge"].transform("max")
+    return gauges.assign(gauge=largest.to_numpy())
+
+
+def checked_target(target: str) -> str:
+    """``target`` if it is one of :data:`TARGETS`, else a one-line error naming the parameter."""
+    if target not in TARGETS:
+        raise ValueError(f"calibration.target must be one of {TARGETS}, got {target!r}")
+    return target
+
+
+def _gauge_matrices(gauges: pd.DataFrame, target: str = PER_STEP):
+    """Per method: (instance folds (N,), steps (S,), gauges (N, S)), instances in a fixed order;
+    with ``target`` :data:`WHOLE_PATH` every step holds the instance's path gauge."""
+    if checked_target(target) == WHOLE_PATH:
+        gauges = path_gauge_table(gauges)
     for method, rows in gauges.groupby("method", sort=False):
         wide = rows.pivot(index="instance_id", columns="step", values="gauge")
         if wide.isna().any().any():
@@ -173,31 +207,37 @@ def _lambda_rows(method, level, steps, fold, matrix) -> list[dict]:
     ]
 
 
-def split_conformal(calibration: pd.DataFrame, levels: Sequence[float]) -> pd.DataFrame:
+def split_conformal(
+    calibration: pd.DataFrame, levels: Sequence[float], *, target: str = PER_STEP
+) -> pd.DataFrame:
     """λ per method, level and step from a separate calibration set's gauge table; fold
     :data:`SPLIT_FOLD` (``validation``: without CV the calibration set is the validation tracks').
 
-    Columns :data:`LAMBDA_COLUMNS` (``n``: calibration gauges, ``rank``: ⌈(n+1)q⌉).
+    Columns :data:`LAMBDA_COLUMNS` (``n``: calibration gauges, ``rank``: ⌈(n+1)q⌉). ``target``
+    :data:`WHOLE_PATH`: one λ per method and level from the path gauges, in every step's row.
     """
     calibration = checked_gauges(calibration)
     rows = []
-    for method, _, steps, matrix in _gauge_matrices(calibration):
+    for method, _, steps, matrix in _gauge_matrices(calibration, target):
         for level in levels:
             rows += _lambda_rows(method, level, steps, SPLIT_FOLD, matrix)
     return pd.DataFrame(rows, columns=list(LAMBDA_COLUMNS))
 
 
-def cross_conformal(gauges: pd.DataFrame, levels: Sequence[float]) -> pd.DataFrame:
+def cross_conformal(
+    gauges: pd.DataFrame, levels: Sequence[float], *, target: str = PER_STEP
+) -> pd.DataFrame:
     """Cross-conformal λ from the out-of-fold gauges of a CV by track.
 
     Fold f's λ comes from the gauges of every other fold (never from fold f, whose tracks it
     calibrates); fold ``all`` from all N gauges (for new pedestrians, with sets from the full
     history). ``fold`` is a string column (``"0"``, ``"1"`` …, ``"all"``); columns
-    :data:`LAMBDA_COLUMNS`.
+    :data:`LAMBDA_COLUMNS`. ``target`` :data:`WHOLE_PATH`: one λ per method, level and fold from
+    the path gauges, in every step's row.
     """
     gauges = checked_gauges(gauges)
     rows = []
-    for method, fold, steps, matrix in _gauge_matrices(gauges):
+    for method, fold, steps, matrix in _gauge_matrices(gauges, target):
         for level in levels:
             for f in np.unique(fold):
                 rows += _lambda_rows(method, level, steps, str(f), matrix[fold != f])
@@ -241,11 +281,27 @@ def calibrate(
     levels: Sequence[float],
     *,
     calibration: pd.DataFrame | None = None,
+    target: str = PER_STEP,
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """λ table and the calibrated rows of ``gauges``: cross-conformal over its folds, or split
-    conformal from a separate ``calibration`` gauge table (without CV)."""
+    conformal from a separate ``calibration`` gauge table (without CV); λ per step or, with
+    ``target`` :data:`WHOLE_PATH`, one λ for the whole path."""
     if calibration is None:
-        lambdas = cross_conformal(gauges, levels)
+        lambdas = cross_conformal(gauges, levels, target=target)
         return lambdas, apply_calibration(gauges, lambdas, per_fold=True)
-    lambdas = split_conformal(calibration, levels)
+    lambdas = split_conformal(calibration, levels, target=target)
     return lambdas, apply_calibration(gauges, lambdas, per_fold=False)
+
+
+def path_coverage(rows: pd.DataFrame) -> pd.DataFrame:
+    """Coverage of the path up to each step: per method, level and step k, the share of
+    instances of the calibrated ``rows`` (:func:`apply_calibration`) inside at every step 1 … k
+    (``method, level, step, path_coverage``); at the last step, the whole path."""
+    ordered = rows.sort_values("step", kind="stable")
+    inside = ordered.groupby(["method", "level", "instance_id"], sort=False)["covered"].cummin()
+    return (
+        ordered.assign(path_coverage=inside.astype(np.float64))
+        .groupby(["method", "level", "step"], sort=False)["path_coverage"]
+        .mean()
+        .reset_index()
+    )

@@ -14,7 +14,9 @@ from matplotlib.figure import Figure
 from .bootstrap import REFERENCE, SUMMARY_COLUMNS, calibration_summary
 from .calibration import (
     LAMBDA_COLUMNS,
+    PER_STEP,
     PREDICTOR_FOLDS,
+    WHOLE_PATH,
     CalibrationSettings,
     apply_calibration,
     calibrate,
@@ -26,9 +28,10 @@ NOT_CALIBRATABLE = "not calibratable: no validation or no test instances"
 
 
 def summary_markdown(summary: pd.DataFrame) -> str:
-    """The calibration summary as a Markdown table (coverage in %, areas in m², 90 % intervals)."""
-    head = ["method", "level", "step", "n", "coverage", "mean area (m²)", "median area (m²)"]
-    head.append("area ÷ physics")
+    """The calibration summary as a Markdown table (coverage in %, areas in m², 90 % intervals;
+    "path 1…k": the share inside at every step up to this one)."""
+    head = ["method", "level", "step", "n", "coverage", "path 1…k", "mean area (m²)"]
+    head += ["median area (m²)", "area ÷ physics"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in summary.to_dict("records"):
         cells = [
@@ -38,6 +41,8 @@ def summary_markdown(summary: pd.DataFrame) -> str:
             str(r["n"]),
             f"{100 * r['coverage']:.1f} % [{100 * r['coverage_low']:.1f}, "
             f"{100 * r['coverage_high']:.1f}]",
+            f"{100 * r['path_coverage']:.1f} % [{100 * r['path_coverage_low']:.1f}, "
+            f"{100 * r['path_coverage_high']:.1f}]",
             f"{r['mean_area']:.2f} [{r['mean_area_low']:.2f}, {r['mean_area_high']:.2f}]",
             f"{r['median_area']:.2f}",
             f"{r['area_ratio_to_physics']:.3f} [{r['area_ratio_low']:.3f}, "
@@ -57,16 +62,21 @@ def reference_curve(
     method: str = REFERENCE,
     levels: Sequence[float] = tuple(np.round(np.arange(0.50, 0.996, 0.005), 3)),
     calibration: pd.DataFrame | None = None,
+    target: str = PER_STEP,
 ) -> pd.DataFrame:
     """Coverage and mean calibrated area of one method at one step over a grid of levels,
-    calibrated as :func:`calibrate` does (level, coverage, mean_area; ∞ where not calibratable)."""
-    pick = (gauges["method"] == method) & (gauges["step"] == step)
-    cal = None
-    if calibration is not None:
-        cal = calibration[(calibration["method"] == method) & (calibration["step"] == step)]
-    _, rows = calibrate(gauges[pick], levels, calibration=cal)
+    calibrated as :func:`calibrate` does (level, coverage, mean_area; ∞ where not calibratable;
+    ``target`` ``whole_path``: λ from the method's gauges at every step)."""
+
+    def rows_of(table: pd.DataFrame) -> pd.DataFrame:
+        pick = table["method"] == method
+        return table[pick & (table["step"] == step)] if target == PER_STEP else table[pick]
+
+    cal = None if calibration is None else rows_of(calibration)
+    _, rows = calibrate(rows_of(gauges), levels, calibration=cal, target=target)
     return (
-        rows.groupby("level")
+        rows[rows["step"] == step]
+        .groupby("level")
         .agg(coverage=("covered", "mean"), mean_area=("calibrated_area", "mean"))
         .reset_index()
     )
@@ -164,8 +174,10 @@ def calibration_report(
     calibrated: the tables are empty and the Markdown says :data:`NOT_CALIBRATABLE`.
     ``report_steps``: {"4.8s": 48, …}, the steps with intervals and metrics (the last one is the
     figure's). ``notes`` are printed above the table (e.g. the encoder caveat). Metrics:
-    ``<method>.area_<level %>`` (mean calibrated area), ``.coverage_<level %>`` and
-    ``.lambda_<level %>`` (fold ``all`` or ``validation``) at the last report step.
+    ``<method>.area_<level %>`` (mean calibrated area), ``.coverage_<level %>``,
+    ``.path_coverage_<level %>`` (inside at every step up to it) and ``.lambda_<level %>`` (fold
+    ``all`` or ``validation``) at the last report step. ``settings.target``: λ per step, or one
+    λ for the whole path (``whole_path``).
     """
     step = max(report_steps.values())
     lines = ["# Calibrated reachable sets (docs/calibration.md)", ""]
@@ -195,7 +207,14 @@ def calibration_report(
             f"{gauges['instance_id'].nunique()} test instances; both predicted with train-only "
             "history and cluster spaces refitted on train (fold `validation`)"
         )
-    lambdas, _ = calibrate(gauges, settings.levels, calibration=calibration)
+    lines.append(
+        "- one λ for the whole path (`calibration.target: whole_path`): an instance's gauge is its "
+        "largest over the steps, so the share of paths inside at every step is targeted"
+        if settings.target == WHOLE_PATH
+        else "- λ per step (`calibration.target: per_step`): coverage is targeted at each step; "
+        '"path 1…k" is the share inside at every step up to k (lower)'
+    )
+    lambdas, _ = calibrate(gauges, settings.levels, calibration=calibration, target=settings.target)
     summary = calibration_summary(
         gauges,
         settings.levels,
@@ -204,6 +223,7 @@ def calibration_report(
         interval=settings.interval,
         seed=settings.seed,
         interval_steps=sorted(report_steps.values()),
+        target=settings.target,
     )
     shown = summary[summary["step"].isin(report_steps.values())]
     lines += ["", summary_markdown(shown)]
@@ -211,7 +231,12 @@ def calibration_report(
     overall = lambdas[lambdas["fold"].isin(PREDICTOR_FOLDS) & (lambdas["step"] == step)]
     for r in summary[summary["step"] == step].to_dict("records"):
         tag = f"{r['method']}.{{}}_{100 * r['level']:g}"
-        for key, value in (("area", r["mean_area"]), ("coverage", r["coverage"])):
+        for key, column in (
+            ("area", "mean_area"),
+            ("coverage", "coverage"),
+            ("path_coverage", "path_coverage"),
+        ):
+            value = r[column]
             if math.isfinite(value):
                 metrics[tag.format(key)] = {"value": float(value), "step": 0}
     for r in overall.to_dict("records"):
@@ -220,7 +245,7 @@ def calibration_report(
                 "value": float(r["lambda"]),
                 "step": 0,
             }
-    curve = reference_curve(gauges, step, calibration=calibration)
+    curve = reference_curve(gauges, step, calibration=calibration, target=settings.target)
     fig = coverage_area_figure(summary, curve, step, dt=dt)
     return CalibrationReport(lambdas, summary, "\n".join(lines) + "\n", metrics, fig)
 
