@@ -22,9 +22,23 @@ from contextlib import contextmanager
 from pathlib import Path
 from types import SimpleNamespace
 
-import pandas as pd
-import pytest
-from omegaconf import OmegaConf
+
+def threads_per_worker() -> int:
+    """This xdist worker's equal share of the cores this process may run on (all of them
+    without xdist)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, (cores or 1) // int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")))
+
+
+# Before numpy or torch is imported, here and in the Kedro runs the tests start (they inherit the
+# environment): torch's and the BLAS libraries' threads per worker, so that two workers do not each
+# run torch on every core (docs/testing.md). A value already set wins.
+for _variable in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+    os.environ.setdefault(_variable, str(threads_per_worker()))
+
+import pandas as pd  # noqa: E402  (after the thread variables)
+import pytest  # noqa: E402
+from omegaconf import OmegaConf  # noqa: E402
 
 # Before anything imports kedro or mlflow: no telemetry, and a throw-away tracking store.
 os.environ["KEDRO_DISABLE_TELEMETRY"] = "1"

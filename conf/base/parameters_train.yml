@@ -17,7 +17,7 @@ train:
   min_delta: 0.0
   loss: masked              # masked: hidden values only (Zerveas); all: every non-padded value (paper)
   device: auto              # auto: CUDA when present, else CPU
-  num_threads: null         # torch CPU threads; null = all cores
+  num_threads: null         # torch CPU threads; null = torch's default (OMP_NUM_THREADS, else the cores this process may use)
   deterministic: true       # torch.use_deterministic_algorithms during training
   precision: float32        # float32 | bfloat16 (autocast; faster on CPUs with AMX and on GPUs)
   progress: true            # per epoch with train and validation loss: a tqdm bar on a terminal, else a log line every 30 s

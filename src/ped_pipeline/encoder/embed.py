@@ -25,9 +25,9 @@ class EmbedSettings:
 
     batch_size: Annotated[int, Field(ge=1, description="chunks per forward pass")] = 256
     device: Annotated[str, Field(description="auto: CUDA when present, else CPU")] = "auto"
-    num_threads: Annotated[int | None, Field(description="torch CPU threads; null = all cores")] = (
-        None
-    )
+    num_threads: Annotated[
+        int | None, Field(description="torch CPU threads; null = torch's default")
+    ] = None
 
 
 def _batches(

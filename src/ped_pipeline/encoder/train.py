@@ -12,7 +12,6 @@ from __future__ import annotations
 import copy
 import logging
 import math
-import os
 import random
 import time
 from collections.abc import Callable, Iterator
@@ -52,7 +51,7 @@ class TrainConfig:
     loss: str = "all"  # "all" non-padded values (the paper) or "masked" values only (Zerveas)
     seed: int = 1337
     device: str = "auto"  # "auto" = CUDA when present, else CPU
-    num_threads: int | None = None  # torch CPU threads; None = all cores
+    num_threads: int | None = None  # torch CPU threads; None = torch's default (torch_settings)
     deterministic: bool = True
     precision: str = "float32"  # or "bfloat16" autocast (fast on CPUs with AMX, and on GPUs)
     progress: bool = True
@@ -110,11 +109,16 @@ def resolve_device(device: str) -> torch.device:
 def torch_settings(
     num_threads: int | None, deterministic: bool, device: torch.device
 ) -> Iterator[None]:
-    """Set torch's CPU threads and deterministic mode for the block, then restore them."""
+    """Set torch's CPU threads and deterministic mode for the block, then restore them.
+
+    ``num_threads`` None leaves torch's own count: ``OMP_NUM_THREADS`` when set, else the physical
+    cores this process may run on (not every core of the machine, which oversubscribes them when
+    several processes train at once, e.g. test workers)."""
     threads = torch.get_num_threads()
     was_deterministic = torch.are_deterministic_algorithms_enabled()
     was_warn_only = torch.is_deterministic_algorithms_warn_only_enabled()
-    torch.set_num_threads(int(num_threads) if num_threads else (os.cpu_count() or 1))
+    if num_threads:
+        torch.set_num_threads(int(num_threads))
     # CUDA's cuBLAS is deterministic only with CUBLAS_WORKSPACE_CONFIG set: warn instead of fail.
     torch.use_deterministic_algorithms(deterministic, warn_only=device.type != "cpu")
     try:
