@@ -30,11 +30,13 @@ def threads_per_worker() -> int:
     return max(1, (cores or 1) // int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")))
 
 
-# Before numpy or torch is imported, here and in the Kedro runs the tests start (they inherit the
-# environment): torch's and the BLAS libraries' threads per worker, so that two workers do not each
-# run torch on every core (docs/testing.md). A value already set wins.
-for _variable in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-    os.environ.setdefault(_variable, str(threads_per_worker()))
+# In an xdist worker, before numpy or torch is imported, here and in the Kedro runs its tests start
+# (they inherit the environment): torch's and the BLAS libraries' threads, so that two workers do
+# not each run torch on every core (docs/testing.md). Not in the controller, whose environment the
+# workers inherit; a value the user set wins.
+if "PYTEST_XDIST_WORKER" in os.environ:
+    for _variable in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(_variable, str(threads_per_worker()))
 
 import pandas as pd  # noqa: E402  (after the thread variables)
 import pytest  # noqa: E402
