@@ -15,7 +15,6 @@ from .calibration import (
     RANK_SLACK,
     calibrate,
     checked_gauges,
-    checked_target,
     path_coverage,
     path_gauge_table,
 )
@@ -76,7 +75,6 @@ def calibration_summary(
     """
     gauges = checked_gauges(gauges)
     calibration = None if calibration is None else checked_gauges(calibration)
-    checked_target(target)
     _, rows = calibrate(gauges, levels, calibration=calibration, target=target)
     groups = rows.groupby(["method", "level", "step"], sort=False)
     keys = pd.DataFrame(list(groups.groups), columns=["method", "level", "step"])
@@ -183,39 +181,24 @@ def _weights_of(rows: pd.DataFrame, weights: tuple[pd.Index, np.ndarray]) -> np.
     return counts[:, tracks.get_indexer(rows["base_track"])]
 
 
-def _resampled_lambdas(
-    gauges: np.ndarray, weights: np.ndarray, levels: Sequence[float]
-) -> np.ndarray:
-    """λ (levels, resamples) of weighted calibration gauges (n,) with weights (resamples, n): a
-    resample repeats each instance as often as its track was drawn, so λ is the smallest gauge
-    whose cumulative weight in gauge order reaches ⌈(n_b + 1)q⌉ (n_b the resample's weight), ∞
-    beyond n_b."""
-    order = np.argsort(gauges, kind="stable")
-    g_cal = gauges[order]
-    cum_cal = np.cumsum(weights[:, order], axis=1)  # (B, n)
-    n_cal = cum_cal[:, -1] if g_cal.size else np.zeros(len(weights))
-    lambdas = np.full((len(levels), len(weights)), np.inf)
-    for j, level in enumerate(levels):
-        rank = np.ceil((n_cal + 1) * level - RANK_SLACK)
-        ok = rank <= n_cal
-        if g_cal.size:
-            lambdas[j] = np.where(ok, g_cal[np.argmax(cum_cal >= rank[:, None], axis=1)], np.inf)
-    return lambdas
-
-
 def _resampled_calibration(
     parts: list[tuple[pd.DataFrame, tuple, pd.DataFrame, tuple]], levels: Sequence[float]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Weighted conformal calibration on every bootstrap resample at once, for one method and step.
 
     ``parts``: (calibration rows, their :func:`_track_weights`, calibrated rows, theirs) per
-    fold; λ per resample as :func:`_resampled_lambdas`. Returns the covered weight and the
-    calibrated area sum, each (levels, resamples), and the calibrated weight (resamples,), summed
-    over the parts.
+    fold. A resample repeats each track's instances as often as the track was drawn, so λ is the
+    smallest gauge whose cumulative weight in gauge order reaches ⌈(n_b + 1)q⌉ (n_b the resample's
+    calibration size), ∞ beyond n_b. Returns the covered weight and the calibrated area sum, each
+    (levels, resamples), and the calibrated weight (resamples,), summed over the parts.
     """
     covered = area = count = 0.0
     for cal, cal_w, test, test_w in parts:
-        lambdas = _resampled_lambdas(cal["gauge"].to_numpy(), _weights_of(cal, cal_w), levels)
+        order = np.argsort(cal["gauge"].to_numpy(), kind="stable")
+        g_cal = cal["gauge"].to_numpy()[order]
+        w_cal = _weights_of(cal, cal_w)[:, order]
+        cum_cal = np.cumsum(w_cal, axis=1)  # (B, n_cal)
+        n_cal = cum_cal[:, -1]
         order = np.argsort(test["gauge"].to_numpy(), kind="stable")
         g_test = test["gauge"].to_numpy()[order]
         w_test = _weights_of(test, test_w)[:, order]
@@ -224,7 +207,10 @@ def _resampled_calibration(
         area_sum = w_test @ test["area"].to_numpy()[order]
         rows = np.arange(len(w_test))
         part_covered, part_area = [], []
-        for lam in lambdas:
+        for level in levels:
+            rank = np.ceil((n_cal + 1) * level - RANK_SLACK)
+            ok = rank <= n_cal
+            lam = np.where(ok, g_cal[np.argmax(cum_cal >= rank[:, None], axis=1)], np.inf)
             inside = np.searchsorted(g_test, lam, side="right")
             part_covered.append(cum_test[rows, inside])
             with np.errstate(invalid="ignore"):  # an undrawn fold (no area) adds 0, not ∞·0
