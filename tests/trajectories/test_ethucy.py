@@ -60,7 +60,9 @@ GOOD = "\n".join(
 
 
 def test_rows_on_the_grid_with_causal_differences():
-    tracks, quarantine, report = ingest({"biwi_eth": GOOD})
+    # kinematics dataset: the reader's own differences (the causal default recomputes them from
+    # the positions, as for every format: tests/trajectories/test_kinematics.py)
+    tracks, quarantine, report = ingest({"biwi_eth": GOOD}, kinematics="dataset")
     assert quarantine.empty
     assert report["rows_in"] == report["rows_kept"] == 8
     one = tracks[tracks["track_id"] == "biwi_eth/1"]
@@ -75,6 +77,16 @@ def test_rows_on_the_grid_with_causal_differences():
     np.testing.assert_allclose(one["ay"], [0.0, 0.0, 0.0, 0.0, 3.75], atol=1e-9)
     two = tracks[tracks["track_id"] == "biwi_eth/2"]
     np.testing.assert_allclose(two["vx"], [0.0, 0.0, 0.5], atol=1e-9)
+
+
+def test_the_causal_default_derives_velocities_from_past_positions_only():
+    tracks, _, _ = ingest({"biwi_eth": GOOD})
+    one = tracks[tracks["track_id"] == "biwi_eth/1"]
+    x = one["x"].to_numpy()
+    # a straight walk of 0.4 m per 0.4 s up to row 3: the least-squares slope of rows ≤ t is 1 m/s
+    np.testing.assert_allclose(one["vx"].to_numpy()[1:4], 1.0, atol=1e-9)
+    assert one["vx"].iloc[0] == 0.0  # one row: no motion seen yet
+    assert np.allclose(np.diff(x[:4]), 0.4)
 
 
 def test_nothing_after_a_row_changes_its_values():
