@@ -265,6 +265,35 @@ class Predictor:
                 )
         return out
 
+    def predict_frame(
+        self,
+        frame: pd.DataFrame,
+        intersection: str | None = None,
+        methods: Sequence[str] | str | None = None,
+        level: float | None = None,
+        deadline_ms: float | None = None,
+    ) -> list[MethodPrediction]:
+        """Every pedestrian visible at one time, in one call (docs/predict.md, "Frames").
+
+        Args:
+            frame: rows grouped by pedestrian, columns ``pedestrian``, ``t`` (s), ``x``, ``y``
+                (+ optional ``vx vy ax ay`` at 10 Hz, ``intersection``); each pedestrian is
+                predicted from its last observed window (50 samples).
+            intersection, methods, level: as :meth:`predict`.
+            deadline_ms: pedestrians not reached this long after the call began get the
+                calibrated physics box, flagged ``deadline`` (and counted in the log).
+
+        Returns:
+            The answers of :meth:`predict` (equal to it for the same windows), pedestrian-major in
+            the frame's order; a pedestrian with less past than the window gets the calibrated
+            physics box, flagged ``short_past`` (``MethodPrediction.frame_flag``).
+        """
+        from .frame import predict_frame
+
+        return predict_frame(
+            self, frame, intersection, methods, level=level, deadline_ms=deadline_ms
+        )
+
     def _methods(self, methods: Sequence[str] | str | None) -> list[str]:
         names = (
             [DEFAULT_METHOD]

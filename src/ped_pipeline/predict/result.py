@@ -60,6 +60,10 @@ class MethodPrediction:
         calibration: ``uncalibrated`` or how λ was applied (``split conformal, fold all``, or
             ``fold validation`` for a run without CV).
         sets: R_1 … R_S.
+        frame_flag: in an answer of :meth:`Predictor.predict_frame`, why this pedestrian got the
+            calibrated physics box instead of the method's sets: ``short_past`` (less past than
+            the observed window) or ``deadline`` (not reached by ``deadline_ms``); None: not
+            flagged (docs/predict.md, "Frames").
     """
 
     pedestrian: str
@@ -74,6 +78,7 @@ class MethodPrediction:
     level: float | None
     calibration: str
     sets: tuple[StepSet, ...]
+    frame_flag: str | None = None
 
     def to_dict(self, with_sets: bool = True) -> dict[str, Any]:
         out = {
@@ -91,6 +96,8 @@ class MethodPrediction:
             "level": self.level,
             "calibration": self.calibration,
         }
+        if self.frame_flag is not None:  # answers without a flag keep their format
+            out["frame_flag"] = self.frame_flag
         if with_sets:
             out["sets"] = [s.to_dict() for s in self.sets]
         return out
