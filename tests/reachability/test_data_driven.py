@@ -141,6 +141,7 @@ def test_recursion_without_reduction_equals_the_general_recursion(rng):
 
 def test_fused_loop_equals_the_object_recursion(rng):
     h = walks(rng, k=20)
+    dirs = directions(100)
     for kw in ({}, {"input_definition": "measured", "noise": "paper", "frame": "absolute"}):
         res = reachable_sets(h, np.array([0.5, -1.0]), steps=30, **kw)
         d, x_plus, _ = transitions(
@@ -152,8 +153,11 @@ def test_fused_loop_equals_the_object_recursion(rng):
             mr, s = product_cartesian(model, r, res.input_sets[k])
             assert s == pytest.approx(res.s[k], rel=1e-12)
             r = (mr + model.W).reduce(50)
-            np.testing.assert_allclose(r.generators, res.sets[k + 1].generators, rtol=1e-12)
-            np.testing.assert_allclose(r.center, res.sets[k + 1].center, rtol=1e-12)
+            # the same set: the core moves the chunks to p₀ from its cache's origin (round-off of
+            # 1e-15 m, which may reorder the generators Girard keeps)
+            got = res.sets[k + 1]
+            np.testing.assert_allclose(got.support(dirs), r.support(dirs), rtol=1e-10)
+            np.testing.assert_allclose(got.center, r.center, rtol=1e-12, atol=1e-13)
 
 
 def test_zp_reduction_is_sound(rng):

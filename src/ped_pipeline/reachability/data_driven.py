@@ -31,7 +31,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from ped_pipeline.constants import DT  # SinD sample period
 
-from .zonotope import SortedSupport2D, Zonotope, area_2d, gauge_2d, reduce_girard, stack_2d
+from .zonotope import (
+    SortedSupport2D,
+    SortedSupports2D,
+    Zonotope,
+    area_2d,
+    gauge_2d,
+    reduce_girard,
+    reduce_girard_batch,
+    stack_2d,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -196,31 +205,12 @@ class DataDrivenModel:
         absolute least-squares residuals per axis), ``"paper"``, a (2, r) generator matrix
         (centre 0) or a :class:`Zonotope`.
         """
-        pt = np.linalg.pinv(d @ d.T, hermitian=True) @ d  # Pᵀ = (DDᵀ)⁺D, (4, T)
-        c_ls = x_plus @ pt.T  # X₊P, (2, 4)
-        residuals = c_ls @ d
-        np.subtract(x_plus, residuals, out=residuals)  # X₊ − C·D, (2, T)
-        if isinstance(noise, Zonotope):
-            w = noise
-        elif isinstance(noise, str) and noise == "fitted":
-            if noise_quantile >= 1:
-                half = np.maximum(residuals.max(axis=1), -residuals.min(axis=1))
-            else:
-                half = np.quantile(np.abs(residuals), noise_quantile, axis=1)
-            w = Zonotope(np.zeros(2), np.diag(half))
-        elif isinstance(noise, str) and noise == "paper":
-            w = Zonotope(np.zeros(2), np.array(PAPER_NOISE))
-        elif isinstance(noise, str):
+        if isinstance(noise, str) and noise not in ("fitted", "paper"):
             raise ValueError(f"noise must be 'fitted', 'paper' or generators, got {noise!r}")
-        else:
-            w = Zonotope(np.zeros(2), np.asarray(noise, dtype=np.float64))
-        # C = (X₊ − c_w 1ᵀ)P = X₊P − c_w (Σ_i p_i)ᵀ. The residuals w.r.t. C are the least-squares
-        # residuals (for c_w = 0); their share inside W − c_w is the diagnostic.
-        c = c_ls - np.outer(w.center, pt.sum(axis=1)) if w.center.any() else c_ls
-        if c is not c_ls:
-            residuals = x_plus - c @ d
-        share = float(np.mean(Zonotope(np.zeros(2), w.generators).contains(residuals.T)))
-        return cls(c, pt, w, share, zp_reduction)
+        t = np.array([d.shape[1]])
+        fit = _fit_models(d[None], x_plus[None], t, noise, noise_quantile)
+        w = Zonotope(fit.w_center, fit.w_generators[0])
+        return cls(fit.C[0], fit.Pt[0], w, float(fit.share[0]), zp_reduction)
 
     def centre_terms(self, z: FloatArray, block: int = 1024) -> FloatArray:
         """h_{Z_P}(z_k) for many centres z (m, 4) at once: (m,). The data columns are taken in
@@ -288,6 +278,248 @@ def input_sets(inputs: FloatArray, rule: str) -> tuple[FloatArray, FloatArray]:
     return mean.T, half.T
 
 
+@dataclass(frozen=True)
+class _Fit:
+    """B data-driven models in padded arrays (columns past each T are zero): C (B, 2, 4),
+    Pᵀ (B, 4, T_max), W = ⟨w_center, w_generators[b]⟩ (w_center (2,), generators (B, 2, r)) and
+    the residual share (B,)."""
+
+    C: FloatArray
+    Pt: FloatArray
+    w_center: FloatArray
+    w_generators: FloatArray
+    share: FloatArray
+
+
+def _fit_models(
+    d: FloatArray,
+    x_plus: FloatArray,
+    t: NDArray[np.int64],
+    noise: str | ArrayLike | Zonotope,
+    noise_quantile: float,
+) -> _Fit:
+    """:meth:`DataDrivenModel.from_data` of B data sets at once: D (B, 4, T_max), X₊ (B, 2, T_max)
+    with zero columns past each one's T (``t`` (B,)); zero columns change no Gram matrix, no
+    column of Pᵀ and no residual, so each model is its own data's."""
+    pt = np.linalg.pinv(d @ d.transpose(0, 2, 1), hermitian=True) @ d  # Pᵀ = (DDᵀ)⁺D
+    c_ls = x_plus @ pt.transpose(0, 2, 1)  # X₊P, (B, 2, 4)
+    residuals = c_ls @ d
+    np.subtract(x_plus, residuals, out=residuals)  # X₊ − C·D, (B, 2, T_max), 0 past T
+    real = np.arange(d.shape[2])[None, :] < t[:, None]
+    box = isinstance(noise, str) and noise == "fitted"
+    if box:
+        if noise_quantile >= 1:  # the padding's zeros never exceed the largest |residual|
+            half = np.maximum(residuals.max(axis=2), -residuals.min(axis=2))
+        else:
+            half = _quantile(np.abs(residuals), real, noise_quantile)
+        w_center, w_gens = np.zeros(2), half[:, :, None] * np.eye(2)[None]
+    else:
+        if isinstance(noise, Zonotope):
+            w = noise
+        else:
+            paper = isinstance(noise, str) and noise == "paper"
+            w = Zonotope(np.zeros(2), np.asarray(PAPER_NOISE if paper else noise, dtype=float))
+        w_center = np.asarray(w.center)
+        w_gens = np.broadcast_to(w.generators, (len(d), *w.generators.shape))
+    # C = (X₊ − c_w 1ᵀ)P = X₊P − c_w (Σ_i p_i)ᵀ. The residuals w.r.t. C are the least-squares
+    # residuals (for c_w = 0); their share inside W − c_w is the diagnostic.
+    c = c_ls
+    if w_center.any():
+        c = c_ls - w_center[None, :, None] * pt.sum(axis=2)[:, None, :]
+        residuals = (x_plus - c @ d) * real[:, None, :]
+    if box:  # Zonotope.contains of the box diag(h), per axis: |r_a| ≤ h_a + 1e-9·max(1, h_a)
+        slack = half + 1e-9 * np.maximum(1.0, half)
+        inside = (np.abs(residuals) <= slack[:, :, None]).all(axis=1)
+    else:
+        points = residuals.transpose(0, 2, 1).reshape(-1, 2)
+        inside = Zonotope(np.zeros(2), w.generators).contains(points).reshape(real.shape)
+    share = (inside & real).sum(axis=1) / t
+    return _Fit(c, pt, w_center, w_gens, share)
+
+
+def _quantile(values: FloatArray, real: NDArray[np.bool_], q: float) -> FloatArray:
+    """np.quantile(·, q) (linear) of each row's real entries of ``values`` (B, 2, T): (B, 2)."""
+    ordered = np.sort(np.where(real[:, None, :], values, np.inf), axis=2)
+    at = q * (real.sum(axis=1) - 1)  # (B,)
+    low = np.floor(at).astype(np.int64)
+    high = np.minimum(low + 1, real.sum(axis=1) - 1)
+    frac = (at - low)[:, None]
+    a = np.take_along_axis(ordered, np.broadcast_to(low[:, None, None], (len(at), 2, 1)), 2)[..., 0]
+    b = np.take_along_axis(ordered, np.broadcast_to(high[:, None, None], (len(at), 2, 1)), 2)[
+        ..., 0
+    ]
+    # numpy's lerp: a + (b − a)·f, and b − (b − a)·(1 − f) from f = 0.5 on
+    return np.where(frac >= 0.5, b - (b - a) * (1 - frac), a + (b - a) * frac)
+
+
+@dataclass(frozen=True)
+class PreparedHistory:
+    """What the reachable sets of every pedestrian from one history share (docs/reachability.md,
+    "Batches"): cache it per history (the predictor does, per cluster) and give it to
+    :func:`reachable_sets_batch` with each pedestrian's p₀.
+
+    Attributes:
+        d, x_plus: D = [X₋; U₋] (4, T) and X₊ (2, T) with each chunk's row 0 at the origin
+            (``frame: relative``: p₀ is added per pedestrian) or as recorded (``absolute``).
+        u_center, u_half: the input boxes U_0 … U_{steps−1}, (steps, 2) each (the last one
+            repeated past the chunk length): they do not depend on p₀.
+        model: ``frame: absolute``: the data-driven model itself (D does not depend on p₀), with
+            Pᵀ and its sorted supports; None in the relative frame.
+        options: the options it was prepared with.
+    """
+
+    d: FloatArray
+    x_plus: FloatArray
+    u_center: FloatArray
+    u_half: FloatArray
+    model: DataDrivenModel | None
+    options: ReachabilityOptions
+
+    @property
+    def T(self) -> int:
+        return int(self.d.shape[1])
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held (what a cache counts): the arrays, and the model's Pᵀ and sorted support."""
+        model = 0
+        if self.model is not None:
+            model = self.model.Pt.nbytes + 3 * self.model.Pt.shape[1] * 8
+        return self.d.nbytes + self.x_plus.nbytes + 2 * self.u_center.nbytes + model
+
+
+def prepare_history(
+    history: ArrayLike, steps: int = 48, options: ReachabilityOptions | None = None
+) -> PreparedHistory:
+    """The p₀-independent part of :func:`reachable_sets` for ``history`` (K, L, 4): checked, its
+    transitions, input sets and (absolute frame) its model. Raises ``ValueError`` as
+    :func:`reachable_sets` does."""
+    opts = _DEFAULT_OPTIONS if options is None else options
+    h, _ = _validated(history, np.zeros(2), steps)
+    # In the relative frame each chunk is moved so that its row 0 is at the origin (p₀ = 0); p₀ is
+    # added per pedestrian (transitions with p₀ = 0 give exactly pos − pos[row 0]).
+    d, x_plus, inputs = transitions(h, np.zeros(2), opts.input_definition, opts.frame, opts.dt)
+    u_center, u_half = input_sets(inputs, opts.input_set)
+    used = np.minimum(np.arange(steps), len(u_center) - 1)  # past the chunk: the last input set
+    model = None
+    if opts.frame == "absolute":
+        model = DataDrivenModel.from_data(
+            d, x_plus, opts.noise, opts.noise_quantile, opts.zp_reduction
+        )
+    for array in (d, x_plus):
+        array.flags.writeable = False
+    return PreparedHistory(d, x_plus, u_center[used], u_half[used], model, opts)
+
+
+def _relative_models(
+    histories: list[PreparedHistory], p0: FloatArray, opts: ReachabilityOptions
+) -> tuple[_Fit, NDArray[np.int64]]:
+    """The models of B pedestrians in the relative frame (D and X₊ of each one's history with
+    p₀ added to the positions), fitted together; and their T (B,)."""
+    t = np.array([h.T for h in histories], dtype=np.int64)
+    width = int(t.max())
+    d = np.zeros((len(t), 4, width))
+    x_plus = np.zeros((len(t), 2, width))
+    rows: dict[int, list[int]] = {}
+    for b, h in enumerate(histories):  # pedestrians by history (the cache shares them)
+        rows.setdefault(id(h), []).append(b)
+    for at in rows.values():  # one assignment per distinct history
+        h = histories[at[0]]
+        d[at, :, : h.T] = h.d
+        x_plus[at, :, : h.T] = h.x_plus
+    shift = p0[:, :, None] * (np.arange(width)[None, :] < t[:, None])[:, None, :]
+    d[:, :2] += shift  # p₀ on the real columns, the padding stays zero
+    x_plus += shift
+    return _fit_models(d, x_plus, t, opts.noise, opts.noise_quantile), t
+
+
+class _BatchModels:
+    """The data-driven models of a batch, M of them, and which one each pedestrian uses (owner):
+    the arrays of the recursion (C, W, the input axes' terms), the centre terms' matrix and the
+    sorted supports of the position terms (or Ẑ_P with ``zp_reduction``)."""
+
+    def __init__(
+        self,
+        histories: list[PreparedHistory],
+        p0: FloatArray,
+        opts: ReachabilityOptions,
+    ) -> None:
+        if opts.frame == "absolute":  # shared models, cached with their histories
+            models, owner = {}, []
+            for h in histories:  # one dictionary entry per distinct history
+                owner.append(models.setdefault(id(h), (len(models), h.model))[0])
+            fitted = [m for _, m in models.values()]
+            self.owner = np.array(owner, dtype=np.int64)
+            t = np.array([m.T for m in fitted], dtype=np.int64)
+            self.C = np.stack([m.C for m in fitted])[self.owner]
+            self.w_center = fitted[0].W.center
+            self.w_generators = np.stack([m.W.generators for m in fitted])[self.owner]
+            self.share = np.array([m.residual_share for m in fitted])[self.owner]
+            pt = np.zeros((len(fitted), 4, t.max()))
+            for i, m in enumerate(fitted):  # one copy per distinct history
+                pt[i, :, : m.T] = m.Pt
+            zp = [m.zp_reduced for m in fitted]
+            supports = None if opts.zp_reduction else [m._support_x for m in fitted]
+        else:  # one model per pedestrian (its p₀ moves the data)
+            fit, t = _relative_models(histories, p0, opts)
+            self.owner = np.arange(len(histories))
+            self.C, self.w_center, self.w_generators, self.share = (
+                fit.C,
+                fit.w_center,
+                fit.w_generators,
+                fit.share,
+            )
+            pt = fit.Pt
+            zp = (
+                [reduce_girard(pt[i, :, :n], opts.zp_reduction) for i, n in enumerate(t)]
+                if opts.zp_reduction
+                else None
+            )
+            supports = None
+        self.T = t[self.owner]
+        self.Pt = pt  # (M, 4, T_max), zero past each T
+        if opts.zp_reduction:
+            width = max(z.shape[1] for z in zp)
+            self.zp = np.zeros((len(zp), 4, width))
+            for i, z in enumerate(zp):  # zp_reduction only: one Girard reduction per model
+                self.zp[i, :, : z.shape[1]] = z
+            self.supports = None
+        else:
+            self.zp = None
+            self.supports = (
+                SortedSupports2D(pt[:, :2], t)
+                if supports is None
+                else SortedSupports2D.from_sorted(supports)
+            )
+        # h_{Z_P}([0; e_a]) = Σ_i |p_i,2+a|: the input term of an axis-aligned (box) U_k.
+        self.u_axes = np.abs((pt if self.zp is None else self.zp)[:, 2:]).sum(axis=2)[self.owner]
+
+    def centre_terms(self, z: FloatArray, buffer_floats: int = 1 << 17) -> FloatArray:
+        """h_{Z_P}(z_bk) for each pedestrian's centres z (B, S, 4): (B, S), as
+        :meth:`DataDrivenModel.centre_terms`: the columns in blocks through one reused buffer of
+        about ``buffer_floats`` (1 MiB; at least 128 columns, at most 1,024)."""
+        zp = self.Pt if self.zp is None else self.zp
+        block = min(1024, max(128, buffer_floats // (z.shape[0] * z.shape[1])))
+        shared = len(zp) != len(z) or (self.owner != np.arange(len(z))).any()
+        out = np.zeros(z.shape[:2])
+        buffer = np.empty((*z.shape[:2], min(block, zp.shape[2])))
+        for start in range(0, zp.shape[2], block):
+            part = zp[:, :, start : start + block]
+            if shared:
+                part = part[self.owner]
+            tmp = buffer[:, :, : part.shape[2]]
+            np.matmul(z, part, out=tmp)
+            np.abs(tmp, out=tmp)
+            out += tmp.sum(axis=2)
+        return out
+
+    def position_terms(self, g: FloatArray) -> FloatArray:
+        """Σ_j h_{Z_P}([g_bj; 0]) for each pedestrian's position generators g (B, 2, q): (B,)."""
+        if self.zp is not None:
+            return np.abs(g.transpose(0, 2, 1) @ self.zp[self.owner, :2]).sum(axis=(1, 2))
+        return self.supports.totals(g, self.owner)
+
+
 # ---------------------------------------------------------------------------------- recursion
 @dataclass(frozen=True)
 class ReachabilityResult:
@@ -342,39 +574,47 @@ class ReachabilityResult:
 
 
 def _propagate(
-    model: DataDrivenModel,
-    x0: Zonotope,
+    models: _BatchModels,
+    x0: FloatArray,
+    x0_generators: FloatArray,
     u_center: FloatArray,
     u_half: FloatArray,
+    *,
     order: int,
-) -> tuple[list[Zonotope], FloatArray]:
-    """R₀ = X₀, R_{k+1} = reduce(M_Σ·(R_k × U_k) ⊕ W) for box inputs U_k = ⟨m_k, diag(h_k)⟩.
+) -> tuple[FloatArray, list[tuple[FloatArray, NDArray[np.int64]]], FloatArray]:
+    """R₀ = X₀, R_{k+1} = reduce(M_Σ·(R_k × U_k) ⊕ W) for box inputs U_k = ⟨m_k, diag(h_k)⟩, for B
+    pedestrians at once (X₀ = ⟨x0[b], x0_generators⟩, inputs (B, steps, 2)).
 
     The arithmetic of ``(product_cartesian(model, R, U)[0] + model.W).reduce(order)``
-    (benchmarks/reference_reachability.py) on bare arrays, with what does not depend on R_k computed for all steps at once:
-    C_u·diag(h_k) = C_u * h_k, C_u m_k + c_w, and the input term of s, Σ_a |h_k,a|·h_{Z_P}([0; e_a]).
-    Returns [R₀ … R_steps] and s_0 … s_{steps−1}.
+    (benchmarks/reference_reachability.py) on bare arrays, with what does not depend on R_k
+    computed for all steps at once: C_u·diag(h_k) = C_u * h_k, C_u m_k + c_w, and the input term
+    of s, Σ_a |h_k,a|·h_{Z_P}([0; e_a]). Returns the centres (B, steps + 1, 2), the generators of
+    R_1 … R_steps ((B, 2, q_k) each with each pedestrian's count (B,): its generators first, zero
+    columns after) and s (B, steps).
     """
-    cx = model.C[:, :2]
-    wg = model.W.generators
-    steps = len(u_center)
-    u_gens = model.C[None, :, 2:] * u_half[:, None, :]  # (steps, 2, 2): C_u diag(h_k)
-    u_shift = u_center @ model.C[:, 2:].T + model.W.center  # (steps, 2): C_u m_k + c_w
+    c = models.C
+    cx, wg = c[:, :, :2], models.w_generators
+    n, steps = len(x0), u_center.shape[1]
+    u_gens = c[:, None, :, 2:] * u_half[:, :, None, :]  # (B, steps, 2, 2): C_u diag(h_k)
+    u_shift = u_center @ c[:, :, 2:].transpose(0, 2, 1) + models.w_center  # C_u m_k + c_w
     # The centres do not depend on the generators: c_{k+1} = C_x c_k + C_u m_k + c_w.
-    centers = np.empty((steps + 1, 2))
-    centers[0] = x0.center
+    centers = np.empty((n, steps + 1, 2))
+    centers[:, 0] = x0
     for k in range(steps):
-        centers[k + 1] = cx @ centers[k] + u_shift[k]
+        centers[:, k + 1] = (cx @ centers[:, k, :, None])[..., 0] + u_shift[:, k]
     # So the O(T) centre terms h_{Z_P}([c_k; m_k]) of all steps are one matrix product, and the
     # input terms Σ_a |h_k,a|·h_{Z_P}([0; e_a]) one more.
-    s = model.centre_terms(np.hstack([centers[:-1], u_center])) + np.abs(u_half) @ model._u_axes
-    g = reduce_girard(x0.generators, np.inf)  # (zero generators deleted)
-    sets = [x0]
+    s = models.centre_terms(np.concatenate([centers[:, :-1], u_center], axis=2))
+    s += (np.abs(u_half) * models.u_axes[:, None, :]).sum(axis=2)
+    g = np.repeat(reduce_girard(x0_generators, np.inf)[None], n, axis=0)  # (zero ones deleted)
+    out = []
     for k in range(steps):
-        s[k] += model.position_term(g)  # Σ_j h_{Z_P}([g_j; 0]), O(q log T)
-        g = reduce_girard(np.concatenate([cx @ g, u_gens[k], s[k] * wg, wg], axis=1), order)
-        sets.append(Zonotope._trusted(centers[k + 1], g))
-    return sets, s
+        s[:, k] += models.position_terms(g)  # Σ_j h_{Z_P}([g_j; 0]), O(q log T)
+        step = np.concatenate([cx @ g, u_gens[:, k], s[:, k, None, None] * wg, wg], axis=2)
+        g, counts = reduce_girard_batch(step, order)
+        out.append((g, counts))
+        g = g[:, :, : counts.max()]
+    return centers, out, s
 
 
 def _validated(history: ArrayLike, p0: ArrayLike, steps: int) -> tuple[FloatArray, FloatArray]:
@@ -424,23 +664,52 @@ def reachable_sets(
     opts = _DEFAULT_OPTIONS if options is None else options
     if overrides:
         opts = dataclasses.replace(opts, **overrides)
-    h, p = _validated(history, p0, steps)
-    d, x_plus, inputs = transitions(h, p, opts.input_definition, opts.frame, opts.dt)
-    model = DataDrivenModel.from_data(d, x_plus, opts.noise, opts.noise_quantile, opts.zp_reduction)
-    u_center, u_half = input_sets(inputs, opts.input_set)
-    last = len(u_center) - 1  # past the chunk length the last input set is reused
-    used = np.minimum(np.arange(steps), last)
-    u_center, u_half = u_center[used], u_half[used]
-    x0 = Zonotope(p, np.array(opts.x0_generators).reshape(2, -1))
-    sets, s = _propagate(model, x0, u_center, u_half, opts.order)
-    return ReachabilityResult(
-        sets=sets,
-        T=model.T,
-        W=model.W,
-        residual_share=model.residual_share,
-        s=s,
-        C=model.C,
-        input_centers=u_center,
-        input_half_widths=u_half,
-        options=opts,
-    )
+    _, p = _validated(history, p0, steps)
+    return reachable_sets_batch([prepare_history(history, steps, opts)], p[None], steps, opts)[0]
+
+
+def reachable_sets_batch(
+    histories: list[PreparedHistory],
+    p0: ArrayLike,
+    steps: int = 48,
+    options: ReachabilityOptions | None = None,
+) -> list[ReachabilityResult]:
+    """:func:`reachable_sets` of B pedestrians at once, each from its own prepared history
+    (:func:`prepare_history`, shared by any number of them) and p₀ (B, 2): the models fitted
+    together (relative frame; absolute: the prepared ones), the recursion run for all in one loop
+    over the steps (docs/reachability.md, "Batches"). Equal to B calls of :func:`reachable_sets`
+    up to round-off (and up to which of equally scored generators Girard boxes).
+    """
+    opts = _DEFAULT_OPTIONS if options is None else options
+    p = np.asarray(p0, dtype=np.float64).reshape(-1, 2)
+    if len(p) != len(histories):
+        raise ValueError(f"{len(histories)} histories but {len(p)} positions p0")
+    if not len(p):
+        return []
+    for h in histories:
+        if h.options != opts or len(h.u_center) != steps:
+            raise ValueError("a history was prepared with other options or steps")
+    models = _BatchModels(histories, p, opts)
+    u_center = np.stack([h.u_center for h in histories])
+    u_half = np.stack([h.u_half for h in histories])
+    x0 = np.array(opts.x0_generators).reshape(2, -1)
+    centers, generators, s = _propagate(models, p, x0, u_center, u_half, order=opts.order)
+    results = []
+    for b in range(len(p)):  # the answer: one result object per pedestrian
+        sets = [Zonotope(p[b], x0)]
+        for k, (g, counts) in enumerate(generators, start=1):
+            sets.append(Zonotope._trusted(centers[b, k], g[b, :, : counts[b]]))
+        results.append(
+            ReachabilityResult(
+                sets=sets,
+                T=int(models.T[b]),
+                W=Zonotope(models.w_center, models.w_generators[b]),
+                residual_share=float(models.share[b]),
+                s=s[b],
+                C=models.C[b],
+                input_centers=u_center[b],
+                input_half_widths=u_half[b],
+                options=opts,
+            )
+        )
+    return results

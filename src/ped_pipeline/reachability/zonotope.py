@@ -42,6 +42,10 @@ FloatArray = NDArray[np.float64]
 # as parallel when vertices are listed (the set does not change; only collinear vertices go).
 _PARALLEL_RTOL = 1e-12
 _TINY = np.finfo(np.float64).tiny  # keeps 0/0 out of pseudo-angles of zero directions
+# A key above every pseudo-angle (they lie in [−1, 1]): the padding columns of a batch sort last,
+# and rows are kept apart in one flat sorted array by offsets of this much per row.
+_PAD_KEY = 2.0
+_ROW_OFFSET = 4.0
 # A gauge ≤ 1 + this is inside: the round-off slack of ``contains`` (1e-9 of the reach, ≥ 1).
 GAUGE_INSIDE_TOL = 1e-9
 
@@ -462,19 +466,9 @@ class SortedSupport2D:
         g = np.asarray(generators, dtype=np.float64)
         if g.ndim != 2 or g.shape[0] != 2:
             raise ValueError(f"generators must have shape (2, q), got {g.shape}")
-        fx = g[0] * np.copysign(1.0, g[1])  # folded: (fx, |g_y|)
-        fy = np.abs(g[1])
-        keys = np.abs(fx)  # then −fx / (|fx| + fy + tiny), in place
-        keys += fy
-        keys += _TINY
-        np.divide(fx, keys, out=keys)
-        np.negative(keys, out=keys)
-        order = np.argsort(keys)
+        keys, order, p2 = _sorted_support_arrays(g)
         self._keys = keys.take(order)
-        # 2·S_j − S per axis, j = 0..q (S_0 = 0, S_q = S): (2, q + 1).
-        self._p2 = np.stack(
-            [_twice_prefix_minus_total(fx.take(order)), _twice_prefix_minus_total(fy.take(order))]
-        )
+        self._p2 = p2  # 2·S_j − S per axis, j = 0..q (S_0 = 0, S_q = S): (2, q + 1)
 
     def _coefficients(self, directions: FloatArray) -> FloatArray:
         """(2, m): for directions d = (d_x, d_y) (columns), the row 2·S[idx] − S of each, so that
@@ -484,9 +478,7 @@ class SortedSupport2D:
         multiplying through by the signs, gives the boundary's pseudo-angle
         d_y / (d_x + sign(d_x)(|d_y| + tiny)) and h(d) = ±(2·S[idx] − S)ᵀd_folded.
         """
-        dx, dy = directions
-        key = dy / (dx + np.copysign(np.abs(dy) + _TINY, dx))
-        return self._p2.take(self._keys.searchsorted(key), axis=1)
+        return self._p2.take(self._keys.searchsorted(_direction_keys(*directions)), axis=1)
 
     def total(self, directions: FloatArray) -> float:
         """Σ_j h(d_j) over the columns of ``directions`` (2, m) (the per-step term of the
@@ -501,11 +493,150 @@ class SortedSupport2D:
         return float(h[0]) if np.ndim(directions) == 1 else h
 
 
+def _sorted_support_arrays(
+    generators: FloatArray, padding: NDArray[np.bool_] | None = None
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """For generators (..., 2, q): the pseudo-angle keys (..., q) of the folded generators (fx,
+    |g_y|), the order that sorts them (..., q) and 2·S_j − S per axis in that order (..., 2, q + 1)
+    (:class:`SortedSupport2D`, and :class:`SortedSupports2D` for many at once, whose ``padding``
+    columns get a key above all others)."""
+    gx, gy = generators[..., 0, :], generators[..., 1, :]
+    fx = gx * np.copysign(1.0, gy)  # folded: (fx, |g_y|)
+    fy = np.abs(gy)
+    keys = np.abs(fx)  # then −fx / (|fx| + fy + tiny), in place
+    keys += fy
+    keys += _TINY
+    np.divide(fx, keys, out=keys)
+    np.negative(keys, out=keys)
+    if padding is not None:
+        keys[padding] = _PAD_KEY
+    order = np.argsort(keys, axis=-1)
+    p2 = np.stack(
+        [
+            _twice_prefix_minus_total(np.take_along_axis(fx, order, -1)),
+            _twice_prefix_minus_total(np.take_along_axis(fy, order, -1)),
+        ],
+        axis=-2,
+    )
+    return keys, order, p2
+
+
+def _direction_keys(dx: FloatArray, dy: FloatArray) -> FloatArray:
+    """The pseudo-angle of the boundary of each direction d = (d_x, d_y) among the sorted keys
+    (:meth:`SortedSupport2D._coefficients`)."""
+    return dy / (dx + np.copysign(np.abs(dy) + _TINY, dx))
+
+
 def _twice_prefix_minus_total(values: FloatArray) -> FloatArray:
-    """[2·S_0 − S, …, 2·S_q − S] for the prefix sums S_j of ``values`` (q,), S = S_q."""
-    out = np.empty(len(values) + 1)
-    out[0] = 0.0
-    np.cumsum(values, out=out[1:])
+    """[2·S_0 − S, …, 2·S_q − S] for the prefix sums S_j of ``values`` (..., q) along the last axis,
+    S = S_q: (..., q + 1)."""
+    out = np.empty((*values.shape[:-1], values.shape[-1] + 1))
+    out[..., 0] = 0.0
+    np.cumsum(values, axis=-1, out=out[..., 1:])
     out *= 2.0
-    out -= out[-1] / 2.0
+    out -= out[..., -1:] / 2.0
     return out
+
+
+class SortedSupports2D:
+    """:class:`SortedSupport2D` of M centred 2-D zonotopes at once, each with its own generators
+    (padded with zero columns to one width): one sort along the last axis, one ``searchsorted``
+    for the directions of all of them (rows apart in one flat array by offsets of 4; the keys lie
+    in [−1, 1]). ``counts`` (M,): each zonotope's number of real columns (the rest is padding).
+
+    Built from arrays already sorted (:meth:`from_sorted`, e.g. the ones of a
+    :class:`SortedSupport2D`) or from the generators (M, 2, q).
+    """
+
+    __slots__ = ("_flat_keys", "_flat_p2x", "_flat_p2y", "_offset", "_owner", "_width")
+
+    def __init__(self, generators: FloatArray, counts: ArrayLike) -> None:
+        width = generators.shape[-1]
+        padding = np.arange(width)[None, :] >= np.asarray(counts, dtype=np.int64)[:, None]
+        keys, order, p2 = _sorted_support_arrays(generators, padding)
+        self._set(np.take_along_axis(keys, order, -1), p2)
+
+    @classmethod
+    def from_sorted(cls, supports: list[SortedSupport2D]) -> SortedSupports2D:
+        """The supports of :class:`SortedSupport2D` objects (their sorted keys and prefix sums)."""
+        width = max(len(s._keys) for s in supports)
+        keys = np.full((len(supports), width), _PAD_KEY)
+        p2 = np.zeros((len(supports), 2, width + 1))
+        for i, support in enumerate(supports):  # one copy per distinct history (cached)
+            keys[i, : len(support._keys)] = support._keys
+            p2[i, :, : support._p2.shape[1]] = support._p2
+        out = object.__new__(cls)
+        out._set(keys, p2)
+        return out
+
+    def _set(self, keys: FloatArray, p2: FloatArray) -> None:
+        rows = np.arange(len(keys))[:, None]
+        self._flat_keys = (keys + _ROW_OFFSET * rows).ravel()
+        self._width = keys.shape[1]
+        self._flat_p2x = p2[:, 0].ravel()
+        self._flat_p2y = p2[:, 1].ravel()
+        self._owner = self._offset = None
+
+    def totals(self, directions: FloatArray, owner: NDArray[np.int64]) -> FloatArray:
+        """Σ_j h_{owner[b]}(d_bj) over the columns of ``directions`` (B, 2, m), each row b with
+        the zonotope ``owner[b]`` (B,): (B,). Zero columns add 0."""
+        offset, shift = self._offsets(owner)
+        dx, dy = directions[:, 0], directions[:, 1]
+        at = self._flat_keys.searchsorted(_direction_keys(dx, dy) + offset)
+        at += shift  # from the flat keys (width per row) to the prefix sums (width + 1 per row)
+        signed = self._flat_p2x.take(at) * dx
+        signed += self._flat_p2y.take(at) * dy
+        signed *= np.copysign(1.0, dx)
+        return signed.sum(axis=-1)
+
+    def _offsets(self, owner: NDArray[np.int64]) -> tuple[FloatArray, NDArray[np.int64]]:
+        if self._owner is not owner:  # the same owners every step of a recursion
+            self._owner = owner
+            self._offset = (_ROW_OFFSET * owner)[:, None], owner[:, None]
+        return self._offset
+
+
+def reduce_girard_batch(generators: FloatArray, order: float) -> tuple[FloatArray, FloatArray]:
+    """:func:`reduce_girard` of B 2-D generator matrices at once (B, 2, q), zero columns being
+    padding: per row, CORA's rule on its non-zero generators. Returns (B, 2, q') and the count
+    (B,) of each row's generators, which come first (the kept ones, then the box when the row
+    was reduced), zero columns after. The same set per row as :func:`reduce_girard`; among
+    generators of equal score the one boxed may differ, which changes the set only if the tied
+    ones are not axis-aligned (score 0: boxing them is exact)."""
+    if len(generators) == 1:  # one row: the plain rule (fewer array operations)
+        g = reduce_girard(generators[0], order)
+        return g[None], np.array([g.shape[1]])
+    if order < 1:
+        raise ValueError(f"reduction order must be ≥ 1, got {order}")
+    a = np.abs(generators)
+    nonzero = (a[:, 0] + a[:, 1]) > 0
+    n, q = len(generators), generators.shape[2]
+    q_nonzero = nonzero.sum(axis=1)
+    keep = int(np.floor(2 * (order - 1)))  # CORA keeps ⌊n(order − 1)⌋
+    reduced = q_nonzero > 2 * order
+    if not reduced.any() and (q_nonzero == q).all():
+        return generators, q_nonzero
+    boxed = np.where(reduced, q - keep, q - q_nonzero)  # per row: the lowest scores to box
+    score = np.where(nonzero, np.minimum(a[:, 0], a[:, 1]), -1.0)  # zero generators first
+    rows = np.arange(n)[:, None]
+    columns = generators.transpose(0, 2, 1)  # (B, q, 2): a row's generators by index
+    if (boxed == boxed[0]).all():  # the usual case: one partition for every row
+        first = int(boxed[0])
+        ranked = np.argpartition(score, first - 1, axis=1)
+        kept = columns[rows, ranked[:, first:]]
+        box = np.abs(columns[rows, ranked[:, :first]]).sum(axis=1)
+        counts = np.full(n, q - first)
+    else:  # rows with other numbers of zero generators: highest scores first, zeros after
+        ranked = np.argsort(-score, axis=1, kind="stable")
+        counts = q - boxed
+        first = (np.arange(q)[None, :] < counts[:, None])[:, :, None]
+        ordered = columns[rows, ranked]
+        kept = ordered * first
+        box = (np.abs(ordered) * ~first).sum(axis=1)
+    kept = kept.transpose(0, 2, 1)
+    out = np.zeros((n, 2, kept.shape[2] + 2))
+    out[:, :, : kept.shape[2]] = kept
+    rows = np.flatnonzero(reduced)
+    out[rows, 0, counts[rows]] = box[rows, 0]
+    out[rows, 1, counts[rows] + 1] = box[rows, 1]
+    return out, counts + 2 * reduced
