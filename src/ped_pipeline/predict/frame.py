@@ -10,16 +10,28 @@ calibrated physics box and flagged (``MethodPrediction.frame_flag``), never skip
 from __future__ import annotations
 
 import logging
+import threading
 import time
+from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 import pandas as pd
 
-from ped_pipeline.selection.engine import deliver
-from ped_pipeline.selection.fallback import FALLBACK_PHYSICS
-from ped_pipeline.selection.settings import PHYSICS
+from ped_pipeline.clustering import ClusterIndex
+from ped_pipeline.clustering.index import Assignment
+from ped_pipeline.reachability import ReachabilityOptions, ReachabilityResult
+from ped_pipeline.reachability.data_driven import (
+    PreparedHistory,
+    prepare_history,
+    reachable_sets_batch,
+)
+from ped_pipeline.selection.clusters import SPACE_OF, MethodState
+from ped_pipeline.selection.context import FoldContext, InstanceInfo
+from ped_pipeline.selection.engine import choose, deliver
+from ped_pipeline.selection.fallback import FALLBACK_PHYSICS, Outcome
+from ped_pipeline.selection.settings import LABELING, PHYSICS
 from ped_pipeline.trajectories import DT, FEATURES
 
 from .observed import OBSERVED, RAW_COLUMNS, Observed, PredictInputError, from_raw, from_samples
@@ -33,6 +45,10 @@ SHORT_PAST = "short_past"  # less past than the observed window
 DEADLINE = "deadline"  # not reached by deadline_ms
 # With a deadline, pedestrians are predicted in groups of this many, the clock read between them.
 DEADLINE_GROUP = 8
+# The predictor's cache of prepared histories holds at most this many bytes (least recently used
+# out first): ~190 bytes per transition column (the chunks, D, X₊; Pᵀ and its sorted support in
+# the absolute frame), so 256 MiB hold about 1.4 million columns, ~90 clusters of 15,000.
+CACHE_BYTES = 256 * 2**20
 
 
 @dataclass(frozen=True)
@@ -149,7 +165,7 @@ def predict_frame(
             late = complete[first:]
             break
         batch = [pedestrians[i].observed for i in at]
-        done = predictor.predict(batch, methods=names, level=level)
+        done = predict_windows(predictor, batch, names, level)
         for j, i in enumerate(at):
             answers[i] = done[j * len(names) : (j + 1) * len(names)]
     for i, p in enumerate(pedestrians):
@@ -204,3 +220,232 @@ def box_answers(
         )
         for name in names
     ]
+
+
+class HistoryCache:
+    """Prepared histories (:class:`~ped_pipeline.reachability.data_driven.PreparedHistory`: what
+    the sets of every pedestrian from one history share) by content, least recently used out
+    first under ``max_bytes``. Safe under concurrent requests: the table is read and changed
+    under a lock; entries are immutable and built outside it (two threads may build the same one;
+    the last stored wins). A hit is checked against the stored chunks in full, so the key (shape,
+    options and a sample of the values) only finds candidates."""
+
+    def __init__(self, max_bytes: int = CACHE_BYTES) -> None:
+        self.max_bytes = int(max_bytes)
+        self.bytes = 0
+        self.hits = self.misses = 0
+        self._lock = threading.Lock()
+        self._table: OrderedDict[tuple, tuple[np.ndarray, PreparedHistory]] = OrderedDict()
+
+    def prepared(
+        self, history: np.ndarray, steps: int, options: ReachabilityOptions
+    ) -> PreparedHistory:
+        """``prepare_history(history, steps, options)``, from the cache when it holds it."""
+        sample = history[:: max(1, len(history) // 8), ::7].tobytes()
+        key = (history.shape, steps, options, hash(sample))
+        with self._lock:
+            entry = self._table.get(key)
+            if entry is not None:
+                self._table.move_to_end(key)
+        if entry is not None and np.array_equal(entry[0], history):
+            self.hits += 1
+            return entry[1]
+        self.misses += 1
+        prepared = prepare_history(history, steps, options)
+        chunks = np.array(history, dtype=np.float64)
+        chunks.flags.writeable = False
+        size = chunks.nbytes + prepared.nbytes
+        if size > self.max_bytes:
+            return prepared
+        with self._lock:
+            old = self._table.pop(key, None)
+            self.bytes += size - (0 if old is None else old[0].nbytes + old[1].nbytes)
+            self._table[key] = (chunks, prepared)
+            while self.bytes > self.max_bytes:
+                _, (c, p) = self._table.popitem(last=False)
+                self.bytes -= c.nbytes + p.nbytes
+        return prepared
+
+
+def history_cache(predictor: Predictor) -> HistoryCache:
+    """The predictor's cache of prepared histories (made on first use; one per predictor)."""
+    cache = predictor.__dict__.get("_history_cache")
+    if cache is None:  # dict.setdefault is atomic: concurrent first requests get one cache
+        cache = predictor.__dict__.setdefault("_history_cache", HistoryCache())
+    return cache
+
+
+class _Pending:
+    """What the deferred core answers the chain: sets to come (no set, so the chain's finiteness
+    test passes and it stops at this history, as it does when the sets are finite)."""
+
+    sets = ()
+
+
+_PENDING = _Pending()
+
+
+class _DeferredCore:
+    """A reachability core (``selection.prediction.Core``) that records each request (prepared
+    history, p₀) and answers :data:`_PENDING`; :meth:`run` computes them all at once."""
+
+    def __init__(self, cache: HistoryCache, steps: int, options: ReachabilityOptions) -> None:
+        self.cache, self.steps, self.options = cache, steps, options
+        self.histories: list[PreparedHistory] = []
+        self.p0: list[np.ndarray] = []
+
+    def core(self, cached: bool):
+        def deferred(history: np.ndarray, p0: np.ndarray) -> _Pending:
+            # a bad history raises here as reachable_sets would (the chain falls back on it)
+            if cached:
+                prepared = self.cache.prepared(history, self.steps, self.options)
+            else:
+                prepared = prepare_history(history, self.steps, self.options)
+            self.histories.append(prepared)
+            self.p0.append(np.asarray(p0, dtype=np.float64))
+            return _PENDING
+
+        return deferred
+
+    def run(self) -> list[ReachabilityResult] | None:
+        """The sets of every request (None: the batch failed; each is then computed alone)."""
+        if not self.histories:
+            return []
+        try:
+            return reachable_sets_batch(self.histories, np.stack(self.p0), self.steps, self.options)
+        except (np.linalg.LinAlgError, FloatingPointError, OverflowError, ValueError):
+            return None
+
+
+def _cached(ctx: FoldContext, name: str) -> bool:
+    """Whether a method's histories are shared between pedestrians (worth caching): not with the
+    input anchored on each pedestrian's v₀, nor with chunks rotated to each one's heading."""
+    if ctx.settings.input_anchor == "pedestrian":
+        return False
+    state = ctx.state.get(name)
+    return not (isinstance(state, MethodState) and state.settings.rotation == "heading")
+
+
+class _BatchedIndex:
+    """A cluster index that answers the frame's query vectors from one batched query of all of
+    them (:meth:`ClusterIndex.assign`), and any other query from the index itself; everything
+    else is the index's."""
+
+    def __init__(self, index: ClusterIndex, vectors: np.ndarray) -> None:
+        self._index = index
+        self._batch = index.assign(vectors)
+        self._rows = {v.tobytes(): i for i, v in enumerate(vectors)}
+
+    def assign(self, vectors: np.ndarray, k: int | None = None) -> Assignment:
+        v = np.asarray(vectors, dtype=np.float64)
+        row = self._rows.get(v[0].tobytes()) if k is None and v.shape[:1] == (1,) else None
+        if row is None:
+            return self._index.assign(vectors, k)
+        return Assignment(
+            **{f.name: getattr(self._batch, f.name)[row : row + 1] for f in fields(Assignment)}
+        )
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+    def __getattr__(self, name: str):
+        return getattr(self._index, name)
+
+
+def _with_batched_index(
+    ctx: FoldContext, infos: Sequence[InstanceInfo], names: Sequence[str]
+) -> FoldContext:
+    """The context with each asked cluster method's index answering the frame's queries from one
+    batched query (the selection and the reported distance read the same rows)."""
+    state = dict(ctx.state)
+    for name in names:
+        method = state.get(name)
+        if name not in SPACE_OF or not isinstance(method, MethodState):
+            continue
+        space = method.space
+        if space.reason is not None or space.index is None or not infos:
+            continue
+        vectors = [v for v in (space.query(info) for info in infos) if v is not None]
+        if vectors:
+            index = _BatchedIndex(space.index, np.asarray(vectors, dtype=np.float64))
+            state[name] = replace(method, space=replace(space, index=index))
+    return replace(ctx, state=state)
+
+
+def predict_windows(
+    predictor: Predictor, batch: Sequence[Observed], names: Sequence[str], level: float | None
+) -> list[MethodPrediction]:
+    """:meth:`Predictor.predict` of complete windows, the batched way: one encoder forward for
+    all (``_with_queries``), each method's selection and fallback chain per pedestrian with the
+    reachability core deferred, then every requested set in one ``reachable_sets_batch`` from the
+    predictor's cache of prepared histories. A pedestrian whose batched sets are not finite is
+    decided by the one-at-a-time chain (it falls back as ``predict`` does)."""
+    lambdas, calibration = predictor._lambdas(names, level)
+    where = [predictor._intersection(o) for o in batch]
+    infos = predictor._infos(batch, where, labelled=LABELING in names)
+    ctx = _with_batched_index(predictor._with_queries(infos, names), infos, names)
+    steps, options = predictor.steps, ctx.options
+    deferred = _DeferredCore(history_cache(predictor), steps, options)
+    outcomes: dict[tuple[int, str], Outcome] = {}
+    waiting = []
+    for name in names:
+        if name == PHYSICS:
+            continue
+        select, core = predictor.table[name].select, deferred.core(_cached(ctx, name))
+        for i, info in enumerate(infos):
+            outcome = choose(info, ctx, select, steps, core=core)
+            outcomes[i, name] = outcome
+            if outcome.result is _PENDING:
+                waiting.append((i, name, len(deferred.histories) - 1))
+    results = deferred.run()
+    for i, name, request in waiting:
+        result = None if results is None else results[request]
+        if result is not None and result.finite:
+            outcomes[i, name] = replace(outcomes[i, name], result=result)
+        else:
+            outcomes[i, name] = choose(infos[i], ctx, predictor.table[name].select, steps)
+    out = []
+    for i, (info, obs) in enumerate(zip(infos, batch, strict=True)):
+        for name in names:
+            out.append(
+                _answer(predictor, ctx, info, obs, name, outcomes.get((i, name)), lambdas, level)
+            )
+    return [replace(a, calibration=calibration) for a in out]
+
+
+def _answer(  # noqa: PLR0913, PLR0917 (the parts of one answer)
+    predictor: Predictor,
+    ctx: FoldContext,
+    info: InstanceInfo,
+    obs: Observed,
+    name: str,
+    outcome: Outcome | None,
+    lambdas: dict[str, np.ndarray],
+    level: float | None,
+) -> MethodPrediction:
+    """One pedestrian's answer by one method, as :meth:`Predictor.predict` builds it."""
+    if outcome is None or outcome.result is None:  # the physics bound, asked for or fallen to
+        physics, sets = deliver(info, ctx, None, predictor.steps, predictor.a_max)
+        outcome = outcome or physics
+    else:
+        sets = outcome.result.sets
+    clusters, distance = predictor._assignment(name, info, ctx)
+    scale = lambdas.get(name)
+    dt = ctx.options.dt
+    return MethodPrediction(
+        pedestrian=obs.pedestrian,
+        intersection=info.intersection,
+        method=name,
+        status=outcome.status,
+        fallback_reason=outcome.reason,
+        clusters=clusters,
+        distance=distance,
+        k=int(outcome.k_used),
+        T=0 if outcome.result is None else int(outcome.result.T),
+        level=None if scale is None else float(level),
+        calibration=UNCALIBRATED,
+        sets=tuple(
+            StepSet(k, k * dt, _scaled(z, scale, k))
+            for k, z in enumerate(sets[1 : predictor.steps + 1], start=1)
+        ),
+    )

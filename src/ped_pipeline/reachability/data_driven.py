@@ -535,6 +535,7 @@ class ReachabilityResult:
         input_centers, input_half_widths: (steps, 2) each, the boxes U_k used (the last one
             repeated past the chunk length); :attr:`input_sets` gives them as zonotopes.
         options: the options used.
+        finite: every set's centre and generators are finite (the fallback chain's test).
     """
 
     sets: list[Zonotope]
@@ -546,6 +547,7 @@ class ReachabilityResult:
     input_centers: FloatArray
     input_half_widths: FloatArray
     options: ReachabilityOptions
+    finite: bool = True
 
     @property
     def input_sets(self) -> list[Zonotope]:
@@ -689,11 +691,46 @@ def reachable_sets_batch(
     for h in histories:
         if h.options != opts or len(h.u_center) != steps:
             raise ValueError("a history was prepared with other options or steps")
+    results: list[ReachabilityResult | None] = [None] * len(p)
+    for bucket in _buckets(np.array([h.T for h in histories])):  # few: similar T together
+        part = _batch([histories[i] for i in bucket], p[bucket], opts)
+        for i, result in zip(bucket, part, strict=True):
+            results[i] = result
+    return results
+
+
+# Pedestrians are propagated in buckets (one recursion each) of similar T, the largest at most
+# this factor of the smallest (the arrays' padding stays below 30 %), and of at most this many
+# columns in all (the arrays of a bucket, ~100 bytes a column, stay within a CPU cache's reach).
+BUCKET_SPREAD = 1.3
+BUCKET_COLUMNS = 1 << 18
+
+
+def _buckets(t: NDArray[np.int64]) -> list[NDArray[np.int64]]:
+    """Positions grouped into buckets of similar T (sorted by T; a new bucket when T exceeds
+    ``BUCKET_SPREAD`` times the bucket's smallest or the bucket would pass ``BUCKET_COLUMNS``)."""
+    order = np.argsort(t, kind="stable")
+    ordered = t[order]
+    starts = [0]
+    for i in range(1, len(order)):  # over the sorted sizes: cheap, and few buckets result
+        full = ordered[i] * (i - starts[-1] + 1) > BUCKET_COLUMNS
+        if full or ordered[i] > BUCKET_SPREAD * ordered[starts[-1]]:
+            starts.append(i)
+    return np.split(order, starts[1:])
+
+
+def _batch(
+    histories: list[PreparedHistory], p: FloatArray, opts: ReachabilityOptions
+) -> list[ReachabilityResult]:
+    """:func:`reachable_sets_batch` of one bucket."""
     models = _BatchModels(histories, p, opts)
     u_center = np.stack([h.u_center for h in histories])
     u_half = np.stack([h.u_half for h in histories])
     x0 = np.array(opts.x0_generators).reshape(2, -1)
     centers, generators, s = _propagate(models, p, x0, u_center, u_half, order=opts.order)
+    finite = np.isfinite(centers).all(axis=(1, 2))
+    for g, _ in generators:
+        finite &= np.isfinite(g).all(axis=(1, 2))
     results = []
     for b in range(len(p)):  # the answer: one result object per pedestrian
         sets = [Zonotope(p[b], x0)]
@@ -710,6 +747,7 @@ def reachable_sets_batch(
                 input_centers=u_center[b],
                 input_half_widths=u_half[b],
                 options=opts,
+                finite=bool(finite[b]),
             )
         )
     return results

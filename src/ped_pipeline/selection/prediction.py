@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -19,12 +20,17 @@ from .rows import result_row, set_metrics
 
 # What the physics bound gives an instance: area (S,), inclusion (S,), gauge (S,), R₀ … R_S or None.
 Bound = tuple[np.ndarray, np.ndarray, np.ndarray, list[Zonotope] | None]
+# A reachability core: (history (K, L, 4) as the chain hands it, p₀) → R_0 … R_steps.
+Core = Callable[[np.ndarray, np.ndarray], ReachabilityResult]
 
 
-def choose(info: InstanceInfo, ctx: FoldContext, select: Selector, steps: int) -> Outcome:
+def choose(
+    info: InstanceInfo, ctx: FoldContext, select: Selector, steps: int, core: Core | None = None
+) -> Outcome:
     """A method's outcome for one pedestrian: its selection, then the fallback chain with the
     reachability core (R_0 … R_steps with the fold's options, from p₀). The one path of the
-    evaluation (:func:`predict`) and of the predictor (:func:`deliver`)."""
+    evaluation (:func:`predict`) and of the predictor (:func:`deliver`). ``core``: another core
+    for the same sets (the predictor's frames defer it, to compute a frame's sets together)."""
     selection = select(info, ctx)
 
     def reach(history: np.ndarray) -> ReachabilityResult:
@@ -33,6 +39,8 @@ def choose(info: InstanceInfo, ctx: FoldContext, select: Selector, steps: int) -
             history = anchor_on_pedestrian(
                 history, v0, input_definition=ctx.options.input_definition, dt=ctx.options.dt
             )
+        if core is not None:
+            return core(history, info.p0)
         return reachable_sets(history, info.p0, steps=steps, options=ctx.options)
 
     return run_chain(
