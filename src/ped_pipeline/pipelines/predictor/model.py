@@ -17,7 +17,9 @@ from ped_pipeline.predict.predictor import MODEL_NAME
 from .pipeline import INPUT_NAME, inference_pipeline
 
 # What a caller sends: x, y always; vx … ay for samples at 10 Hz, or t for raw positions; the
-# pedestrian id and intersection per row; method and level once per request (docs/predict.md).
+# pedestrian id and intersection per row; method and level once per request; frame (true) or
+# deadline_ms once per request: the rows are a frame, every pedestrian from its last window
+# (docs/predict.md, "Frames").
 SIGNATURE = ModelSignature(
     inputs=Schema(
         [
@@ -28,6 +30,8 @@ SIGNATURE = ModelSignature(
             *(ColSpec("double", c, required=False) for c in ("vx", "vy", "ax", "ay", "t")),
             ColSpec("string", "method", required=False),
             ColSpec("double", "level", required=False),
+            ColSpec("boolean", "frame", required=False),
+            ColSpec("double", "deadline_ms", required=False),
         ]
     )
 )

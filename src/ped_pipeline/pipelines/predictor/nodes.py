@@ -17,6 +17,9 @@ from ped_pipeline.selection.settings import with_dt
 
 logger = logging.getLogger(__name__)
 
+# The request's constant columns (one value per request), beside the observed rows.
+REQUEST_OPTIONS = ("method", "level", "frame", "deadline_ms")
+
 
 def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument per input)
     method_resources: MethodResources,
@@ -71,7 +74,8 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
 def predict_observed(predictor: Predictor, observed_tracks: pd.DataFrame) -> list[dict]:
     """The MLflow model's inference: observed tracks (docs/predict.md, "Serving") → one JSON
     answer per pedestrian × method. Optional constant columns ``method`` (comma-separated names)
-    and ``level`` choose the methods and the calibration level.
+    and ``level`` choose the methods and the calibration level; ``frame`` (true) or
+    ``deadline_ms`` make the rows a frame (``Predictor.predict_frame``).
 
     Bad input raises an ``MlflowException`` (INVALID_PARAMETER_VALUE) with the predictor's message:
     the scoring server answers it with HTTP 400 and the message in its ``message`` field.
@@ -85,7 +89,7 @@ def predict_observed(predictor: Predictor, observed_tracks: pd.DataFrame) -> lis
 def _answers(predictor: Predictor, observed_tracks: pd.DataFrame) -> list[dict]:
     table = pd.DataFrame(observed_tracks)
     options = {}
-    for column in ("method", "level"):
+    for column in REQUEST_OPTIONS:
         if column in table.columns:
             values = table[column].dropna().unique()
             if len(values) > 1:
@@ -96,9 +100,15 @@ def _answers(predictor: Predictor, observed_tracks: pd.DataFrame) -> list[dict]:
     if "method" in options:
         methods = [m.strip() for m in str(options["method"]).split(",") if m.strip()]
     level = float(options["level"]) if "level" in options else None
-    answers = predictor.predict(
-        table.drop(columns=[c for c in ("method", "level") if c in table.columns]),
-        methods=methods,
-        level=level,
-    )
+    rows = table.drop(columns=[c for c in REQUEST_OPTIONS if c in table.columns])
+    if bool(options.get("frame")) or "deadline_ms" in options:
+        deadline = options.get("deadline_ms")
+        answers = predictor.predict_frame(
+            rows,
+            methods=methods,
+            level=level,
+            deadline_ms=None if deadline is None else float(deadline),
+        )
+    else:
+        answers = predictor.predict(rows, methods=methods, level=level)
     return [a.to_dict() for a in answers]
