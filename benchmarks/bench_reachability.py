@@ -7,7 +7,11 @@ work), with the defaults, and with the paper's options plus ``zp_reduction=10``.
 single-threaded subprocess, so its peak RSS is its own, once with the default allocator and once
 with glibc's trim/mmap thresholds raised (see ALLOCATORS). Beside it, the naive propagation with
 the explicit matrix zonotope (``reference_reachability.naive_reachable_sets``: CORA's product,
-r·T·(q + 1) generators per step before the reduction) at the paper's options, T up to 15,000.
+r·T·(q + 1) generators per step before the reduction) at the paper's options, T up to 15,000;
+the per-call part for a fixed history (``cached``: ``prepare_history`` once, then
+``reachable_sets_batch`` of one pedestrian per call; the absolute frame keeps the model itself),
+and per pedestrian in a frame of 32 sharing that history (``batch32``); and a profile of one call
+at T = 15,000 (``profile``: ms per call in each part of the core).
 
     python benchmarks/bench_reachability.py [--out benchmarks/results/reachability.json] [--quick]
 
@@ -96,22 +100,35 @@ def worker(
     t_target: int, option_set: str, repeats: int, min_seconds: float, method: str
 ) -> dict[str, object]:
     """Time one configuration in this process; report per-prediction times and peak RSS.
-    ``method``: ``reachable_sets`` (the project's), or ``naive`` (the explicit matrix zonotope)."""
+    ``method``: ``reachable_sets`` (the project's), ``naive`` (the explicit matrix zonotope),
+    ``cached`` (the per-call part for a prepared history) or ``batch32`` (per pedestrian of 32
+    sharing the prepared history, each at its own p₀)."""
     import resource
     import tracemalloc
 
     import numpy as np
 
-    from ped_pipeline.reachability import reachable_sets
+    from ped_pipeline.reachability import ReachabilityOptions, reachable_sets
+    from ped_pipeline.reachability.data_driven import prepare_history, reachable_sets_batch
 
-    predict = reachable_sets
-    if method == "naive":  # imported only here: the other workers' RSS stays their own
-        sys.path.insert(0, str(ROOT / "benchmarks"))
-        from reference_reachability import naive_reachable_sets as predict
     data, p0 = chunks()
     k = max(1, round(t_target / 49))
     history = data[np.random.default_rng(0).integers(0, len(data), size=k)]
     options = OPTION_SETS[option_set]
+    predict, per_call = reachable_sets, 1
+    if method == "naive":  # imported only here: the other workers' RSS stays their own
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        from reference_reachability import naive_reachable_sets as predict
+    elif method in ("cached", "batch32"):
+        opts = ReachabilityOptions(**options)
+        prepared = prepare_history(history, 48, opts)
+        per_call = 32 if method == "batch32" else 1
+        spread = np.random.default_rng(1).normal(scale=2.0, size=(per_call, 2))
+
+        def predict(history, p0, **_):
+            results = reachable_sets_batch([prepared] * per_call, p0 + spread, 48, opts)
+            return results[0]
+
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     tracemalloc.start()
     result = predict(history, p0, **options)  # warm-up, and the allocations of one run
@@ -123,7 +140,7 @@ def worker(
     while len(times) < repeats or time.perf_counter() - begin < min_seconds:
         start = time.perf_counter()
         result = predict(history, p0, **options)
-        times.append(time.perf_counter() - start)
+        times.append((time.perf_counter() - start) / per_call)
     faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults
     times_ms = np.array(times) * 1e3
     if method == "naive":
@@ -148,6 +165,46 @@ def worker(
         "residual_share": result.residual_share,
         "s_final": float(result.s[-1]),
     }
+
+
+PROFILED = {  # the parts of one call of the core (cumulative ms per call)
+    "prepare_history": "the p₀-free part: checks, transitions, input sets (absolute: the model)",
+    "__init__": "the models of the batch: fit (relative frame) and sorted supports",
+    "_fit_models": "Gram, pseudo-inverse, Pᵀ, residuals, W, residual share",
+    "_sorted_support_arrays": "the sort of P[:, :2]ᵀ by angle and its prefix sums",
+    "centre_terms": "the exact O(S·T) centre terms",
+    "_propagate": "the recursion (centre terms included)",
+    "reduce_girard_batch": "Girard reductions, 48 per call",
+    "totals": "the position terms, 48 per call",
+    "_batch": "the whole batch, results built",
+}
+
+
+def profile(t_target: int, option_set: str, calls: int) -> dict[str, object]:
+    """ms per call spent in each part of one ``reachable_sets`` call (cProfile, cumulative)."""
+    import cProfile
+    import pstats
+
+    import numpy as np
+
+    from ped_pipeline.reachability import reachable_sets
+
+    data, p0 = chunks()
+    history = data[np.random.default_rng(0).integers(0, len(data), size=round(t_target / 49))]
+    options = OPTION_SETS[option_set]
+    reachable_sets(history, p0, **options)
+    profiler = cProfile.Profile()
+    profiler.enable()
+    for _ in range(calls):
+        reachable_sets(history, p0, **options)
+    profiler.disable()
+    stats = pstats.Stats(profiler).stats
+    parts = {}
+    for (path, _, name), (_, _, _, cumulative, _) in stats.items():
+        if name in PROFILED and "ped_pipeline/reachability" in path:
+            parts[name] = round(1e3 * cumulative / calls, 3)
+    return {"T": round(t_target / 49) * 49, "options": option_set, "ms_per_call": parts,
+            "meaning": {k: PROFILED[k] for k in parts}}  # fmt: skip
 
 
 EFFECTS = {
@@ -240,6 +297,11 @@ def main() -> None:
                 assert rows[-1]["allocator"] == allocator
     for t in NAIVE_SIZES[:1] if args.quick else NAIVE_SIZES:  # seconds per call: few repeats
         rows.append(run(t, "paper", 1 if args.quick else 3, 0.0, method="naive", env={}))
+    for method in ("cached", "batch32"):  # the per-call part for a fixed history
+        for t in NAIVE_SIZES:
+            for option_set in ("paper", "defaults"):
+                repeats, seconds = (3, 0.2) if args.quick else (10, 1.0)
+                rows.append(run(t, option_set, repeats, seconds, method=method, env={}))
     report = {
         "benchmark": "reachable_sets, 48 steps, order 50, one core",
         "machine": {
@@ -251,6 +313,9 @@ def main() -> None:
         "results": rows,
         "reference": REFERENCE,
     }
+    report["profile"] = [
+        profile(15_000, name, 5 if args.quick else 40) for name in ("paper", "defaults")
+    ]
     if args.effects:
         report["sind_option_effects"] = option_effects()
     text = json.dumps(report, indent=2)
