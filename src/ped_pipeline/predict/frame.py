@@ -34,7 +34,17 @@ from ped_pipeline.selection.fallback import FALLBACK_PHYSICS, Outcome
 from ped_pipeline.selection.settings import LABELING, PHYSICS
 from ped_pipeline.trajectories import DT, FEATURES
 
-from .observed import OBSERVED, RAW_COLUMNS, Observed, PredictInputError, from_raw, from_samples
+from .observed import (
+    DT_TOLERANCE,
+    OBSERVED,
+    RAW_COLUMNS,
+    Observed,
+    PredictInputError,
+    _finite,
+    _increasing,
+    from_raw,
+    from_samples,
+)
 from .predictor import Predictor, _scaled
 from .result import UNCALIBRATED, MethodPrediction, StepSet
 
@@ -64,9 +74,10 @@ def frame_pedestrians(
     frame: pd.DataFrame, intersection: str | None = None
 ) -> list[FramePedestrian]:
     """The pedestrians of a frame table, in the order they first appear, each from its rows sorted
-    by ``t``: samples at 10 Hz (``vx vy ax ay`` given, the last 50 used) or raw positions (``x y
-    t`` only, resampled by :func:`~.observed.from_raw`). Every problem but a short past is a
-    :class:`PredictInputError` naming the pedestrian."""
+    by ``t``: samples at 10 Hz (``vx vy ax ay`` given, the last 50 used, checked as
+    :func:`~.observed.from_samples` checks a table) or raw positions (``x y t`` only, resampled
+    by :func:`~.observed.from_raw`). Every problem but a short past is a
+    :class:`PredictInputError` naming the pedestrian. The table is read into arrays once."""
     table = pd.DataFrame(frame)
     missing = [c for c in FRAME_COLUMNS if c not in table.columns]
     if missing:
@@ -77,65 +88,88 @@ def frame_pedestrians(
     if table.empty:
         return []
     samples = all(c in table.columns for c in FEATURES)
+    columns = FEATURES if samples else RAW_COLUMNS
+    try:
+        values = table[list(columns)].to_numpy(dtype=np.float64)
+        t = table["t"].to_numpy(dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise PredictInputError(
+            f"frame: columns {', '.join(columns)}, t must be numbers ({error})"
+        ) from error
+    codes, names = pd.factorize(table["pedestrian"].astype(str), sort=False)
+    where = _intersections(table, codes, names, intersection)
+    order = np.lexsort((t, codes))  # by pedestrian (first appearance), then time
+    bounds = np.searchsorted(codes[order], np.arange(len(names) + 1))
     out = []
-    for pedestrian, unsorted in table.groupby(table["pedestrian"].astype(str), sort=False):
-        rows = unsorted.sort_values("t", kind="stable")
-        where = _intersection_of(rows, str(pedestrian), intersection)
-        who = f"pedestrian {pedestrian}"
-        if _window_filled(rows, samples):
-            observed = (
-                from_samples(rows, str(pedestrian), where)
-                if samples
-                else from_raw(rows["x"], rows["y"], rows["t"], str(pedestrian), where)
-            )
-            out.append(FramePedestrian(observed, True))
-            continue
-        past = _short_past(rows, samples, who)
-        out.append(FramePedestrian(Observed(str(pedestrian), past, where), False))
+    for i, name in enumerate(names):  # one Observed per pedestrian
+        rows = order[bounds[i] : bounds[i + 1]]
+        who = f"pedestrian {name}"
+        if samples and len(rows) >= OBSERVED:
+            _check_times(t[rows], who)
+            out.append(FramePedestrian(from_samples(values[rows], name, where[i]), True))
+        elif not samples and _window_filled(t[rows]):
+            x, y = values[rows, 0], values[rows, 1]
+            out.append(FramePedestrian(from_raw(x, y, t[rows], name, where[i]), True))
+        else:
+            past = _short_past(values[rows], t[rows], samples, who)
+            out.append(FramePedestrian(Observed(name, past, where[i]), False))
     return out
 
 
-def _intersection_of(rows: pd.DataFrame, pedestrian: str, default: str | None) -> str | None:
-    if "intersection" not in rows.columns:
-        return default
-    names = rows["intersection"].dropna().astype(str).unique()
-    if len(names) > 1:
+def _intersections(
+    table: pd.DataFrame, codes: np.ndarray, names: pd.Index, default: str | None
+) -> list[str | None]:
+    """Each pedestrian's intersection (its one non-null value of the column, else ``default``)."""
+    if "intersection" not in table.columns:
+        return [default] * len(names)
+    found, places = pd.factorize(table["intersection"].astype(object))  # −1: missing
+    known = found >= 0
+    pairs = np.unique(codes[known] * (len(places) + 1) + found[known])
+    pedestrian, place = pairs // (len(places) + 1), pairs % (len(places) + 1)
+    several = np.flatnonzero(np.bincount(pedestrian, minlength=len(names)) > 1)
+    if len(several):
+        p = several[0]
+        given = sorted(str(places[i]) for i in place[pedestrian == p])
+        raise PredictInputError(f"pedestrian {names[p]}: several intersections {given}; give one")
+    out = [default] * len(names)
+    for p, i in zip(pedestrian, place, strict=True):
+        out[int(p)] = str(places[i])
+    return out
+
+
+def _check_times(t: np.ndarray, who: str) -> None:
+    """The ``t`` checks of :func:`~.observed.from_samples` on a table: finite, increasing, and the
+    last 50 samples dt apart (±10 %)."""
+    _finite(t[:, None], ("t",), who)
+    _increasing(t, who)
+    step = float(np.median(np.diff(t[-OBSERVED:])))
+    if abs(step / DT - 1) > DT_TOLERANCE:
         raise PredictInputError(
-            f"pedestrian {pedestrian}: several intersections {sorted(names)}; give one"
+            f"{who}: samples {step:.4g} s apart, expected dt={DT} s (10 Hz); give raw x, y, t "
+            "without vx vy ax ay to have them resampled"
         )
-    return names[0] if len(names) else default
 
 
-def _window_filled(rows: pd.DataFrame, samples: bool) -> bool:
-    """Whether the rows hold an observed window: 50 samples, or raw positions spanning 49·dt
-    (:func:`~.observed.from_raw` resamples them; it refuses fewer than 50 on the grid)."""
-    if samples:
-        return len(rows) >= OBSERVED
-    t = pd.to_numeric(rows["t"], errors="coerce").to_numpy(dtype=np.float64)
+def _window_filled(t: np.ndarray) -> bool:
+    """Whether raw positions span an observed window: 50 samples on the dt grid, as
+    :func:`~.observed.from_raw` counts them (it refuses fewer)."""
     if len(t) < 2 or not np.isfinite(t).all():
         return len(t) >= OBSERVED  # from_raw names the bad value
     return int(np.floor((t[-1] - t[0]) / DT + 1e-9)) + 1 >= OBSERVED
 
 
-def _short_past(rows: pd.DataFrame, samples: bool, who: str) -> np.ndarray:
+def _short_past(values: np.ndarray, t: np.ndarray, samples: bool, who: str) -> np.ndarray:
     """(n, 6) x y vx vy ax ay of a pedestrian with less past than the window: its samples, or
     for raw positions the backward differences as velocity (0 with one row), no acceleration."""
-    columns = FEATURES if samples else RAW_COLUMNS
-    try:
-        values = rows[list(columns)].to_numpy(dtype=np.float64)
-    except (TypeError, ValueError) as error:
-        raise PredictInputError(f"{who}: columns {', '.join(columns)} must be numbers ({error})")
-    if not np.isfinite(values).all():
-        raise PredictInputError(f"{who}: NaN/inf values in {', '.join(columns)}; give finite ones")
+    _finite(values, FEATURES if samples else RAW_COLUMNS, who)
+    _finite(t[:, None], ("t",), who)
+    _increasing(t, who)
     if samples:
         return values
-    xy, t = values[:, :2], values[:, 2]
+    xy = values[:, :2]
     velocity = np.zeros_like(xy)
     if len(xy) > 1:
-        step = np.diff(t)[:, None]
-        if (step <= 0).any():
-            raise PredictInputError(f"{who}: time does not increase; give samples in time order")
-        velocity[1:] = np.diff(xy, axis=0) / step
+        velocity[1:] = np.diff(xy, axis=0) / np.diff(t)[:, None]
         velocity[0] = velocity[1]
     return np.hstack([xy, velocity, np.zeros_like(xy)])
 
