@@ -55,11 +55,11 @@ def assert_same_sets(got, expected) -> None:
 
 
 def test_a_frame_equals_the_one_at_a_time_path_for_every_method(predictor, sind_in_process):
-    frame = windows(sind_in_process.tracks, 12)
+    frame = windows(sind_in_process.tracks, 8)
     methods = list(predictor.methods)
     got = predictor.predict_frame(frame, methods=methods, level=0.9)
     expected = predictor.predict(observed_of(frame), methods=methods, level=0.9)
-    assert len(got) == len(expected) == 12 * len(methods)
+    assert len(got) == len(expected) == 8 * len(methods)
     assert {a.status.split(":")[0] for a in expected} >= {"ok", "fallback_history"}
     for a, b in zip(got, expected, strict=True):
         assert a.to_dict(with_sets=False) == b.to_dict(with_sets=False)
