@@ -66,6 +66,10 @@ class MethodPrediction:
         fold: the λ table's fold applied (``all`` with CV, ``validation`` without), or None.
         new_intersection: the run has no history of the intersection (named by the caller):
             methods needing own history fell back, relative-frame methods and the box predict.
+        frame_flag: in an answer of :meth:`Predictor.predict_frame`, why this pedestrian got the
+            calibrated physics box instead of the method's sets: ``short_past`` (less past than
+            the observed window) or ``deadline`` (not reached by ``deadline_ms``); None: not
+            flagged (docs/predict.md, "Frames").
     """
 
     pedestrian: str
@@ -82,6 +86,7 @@ class MethodPrediction:
     sets: tuple[StepSet, ...]
     fold: str | None = None
     new_intersection: bool = False
+    frame_flag: str | None = None
 
     def to_dict(self, with_sets: bool = True) -> dict[str, Any]:
         out = {
@@ -101,6 +106,8 @@ class MethodPrediction:
             "calibration": self.calibration,
             "new_intersection": self.new_intersection,
         }
+        if self.frame_flag is not None:  # answers without a flag keep their format
+            out["frame_flag"] = self.frame_flag
         if with_sets:
             out["sets"] = [s.to_dict() for s in self.sets]
         return out
