@@ -57,6 +57,8 @@ def sind_predictor(sind: SimpleNamespace, params: dict, raw_root: Path) -> Predi
         "cluster": params["cluster"],
         "evaluation": params["evaluation"],
         "embed": params["embed"],
+        "predict": {**params["predict"], "level": 0.9},
+        "ingest": params["ingest"],
         "intersections": sorted(params["intersections"]),
     }
     bundle = assemble_bundle(

@@ -58,17 +58,35 @@ def test_a_frame_equals_the_one_at_a_time_path_for_every_method(predictor, sind_
     frame = windows(sind_in_process.tracks, 8)
     methods = list(predictor.methods)
     got = predictor.predict_frame(frame, methods=methods, level=0.9)
-    expected = predictor.predict(observed_of(frame), methods=methods, level=0.9)
+    # the same table one pedestrian at a time: the same queries (features derived alike)
+    expected = predictor.predict(frame, methods=methods, level=0.9)
     assert len(got) == len(expected) == 8 * len(methods)
     assert {a.status.split(":")[0] for a in expected} >= {"ok", "fallback_history"}
     for a, b in zip(got, expected, strict=True):
         assert a.to_dict(with_sets=False) == b.to_dict(with_sets=False)
         assert a.frame_flag is None
         assert_same_sets(a, b)
-    # a second frame reads the cached histories and answers the same
-    cache = history_cache(predictor)
+
+
+def test_a_second_frame_reads_the_cached_histories(sind_in_process):
+    # chunks as recorded (no per-pedestrian anchor or rotation): the prepared history of a
+    # cluster is shared by every pedestrian, so a second frame finds it in the cache
+    params = project_parameters(
+        "sind",
+        {
+            "raw_dir": str(SIND),
+            "reachability": {"input_anchor": "history"},
+            "evaluation": {"cluster_methods": {"rotation": "none"}},
+        },
+    )
+    shared = sind_predictor(sind_in_process, params, SIND)
+    frame = windows(sind_in_process.tracks, 8)
+    methods = list(shared.methods)
+    expected = shared.predict(frame, methods=methods, level=0.9)
+    shared.predict_frame(frame, methods=methods, level=0.9)
+    cache = history_cache(shared)
     hits = cache.hits
-    again = predictor.predict_frame(frame, methods=methods, level=0.9)
+    again = shared.predict_frame(frame, methods=methods, level=0.9)
     assert cache.hits > hits
     for a, b in zip(again, expected, strict=True):
         assert_same_sets(a, b)

@@ -32,7 +32,7 @@ from ped_pipeline.selection.context import FoldContext, InstanceInfo
 from ped_pipeline.selection.engine import choose, deliver
 from ped_pipeline.selection.fallback import FALLBACK_PHYSICS, Outcome
 from ped_pipeline.selection.settings import LABELING, PHYSICS
-from ped_pipeline.trajectories import DT, FEATURES
+from ped_pipeline.trajectories import DT, FEATURES, IngestSettings
 
 from .observed import (
     DT_TOLERANCE,
@@ -45,8 +45,8 @@ from .observed import (
     from_raw,
     from_samples,
 )
-from .predictor import Predictor, _scaled
-from .result import UNCALIBRATED, MethodPrediction, StepSet
+from .predictor import Calibration, Predictor
+from .result import UNCALIBRATED, MethodPrediction
 
 logger = logging.getLogger(__name__)
 
@@ -71,13 +71,14 @@ class FramePedestrian:
 
 
 def frame_pedestrians(
-    frame: pd.DataFrame, intersection: str | None = None
+    frame: pd.DataFrame, intersection: str | None = None, settings: IngestSettings | None = None
 ) -> list[FramePedestrian]:
     """The pedestrians of a frame table, in the order they first appear, each from its rows sorted
     by ``t``: samples at 10 Hz (``vx vy ax ay`` given, the last 50 used, checked as
     :func:`~.observed.from_samples` checks a table) or raw positions (``x y t`` only, resampled
     by :func:`~.observed.from_raw`). Every problem but a short past is a
-    :class:`PredictInputError` naming the pedestrian. The table is read into arrays once."""
+    :class:`PredictInputError` naming the pedestrian. The table is read into arrays once;
+    ``settings``: the run's ``ingest`` (its kinematics derive vx … ay, as :meth:`Predictor.predict`)."""
     table = pd.DataFrame(frame)
     missing = [c for c in FRAME_COLUMNS if c not in table.columns]
     if missing:
@@ -106,10 +107,14 @@ def frame_pedestrians(
         who = f"pedestrian {name}"
         if samples and len(rows) >= OBSERVED:
             _check_times(t[rows], who)
-            out.append(FramePedestrian(from_samples(values[rows], name, where[i]), True))
+            out.append(
+                FramePedestrian(from_samples(values[rows], name, where[i], settings=settings), True)
+            )
         elif not samples and _window_filled(t[rows]):
             x, y = values[rows, 0], values[rows, 1]
-            out.append(FramePedestrian(from_raw(x, y, t[rows], name, where[i]), True))
+            out.append(
+                FramePedestrian(from_raw(x, y, t[rows], name, where[i], settings=settings), True)
+            )
         else:
             past = _short_past(values[rows], t[rows], samples, who)
             out.append(FramePedestrian(Observed(name, past, where[i]), False))
@@ -188,7 +193,7 @@ def predict_frame(
     start = time.perf_counter()
     names = predictor._methods(methods)
     predictor._lambdas(names, level)  # a level the table lacks is refused before any work
-    pedestrians = frame_pedestrians(frame, intersection)
+    pedestrians = frame_pedestrians(frame, intersection, predictor.ingest)
     answers: dict[int, list[MethodPrediction]] = {}
     complete = [i for i, p in enumerate(pedestrians) if p.complete]
     group = len(complete) if deadline_ms is None else DEADLINE_GROUP
@@ -229,28 +234,12 @@ def box_answers(
     try:
         lambdas, calibration = predictor._lambdas([PHYSICS], level)
     except PredictInputError:  # no physics λ at this level: the box as computed
-        lambdas, calibration = {}, UNCALIBRATED
-    scale = lambdas.get(PHYSICS)
-    dt = predictor.context.options.dt
-    steps = tuple(
-        StepSet(k, k * dt, _scaled(z, scale, k))
-        for k, z in enumerate(sets[1 : predictor.steps + 1], start=1)
-    )
+        lambdas, calibration = {}, Calibration(None, None, UNCALIBRATED)
+    outcome = Outcome(f"{FALLBACK_PHYSICS}:{flag}", flag, None, 0, 0, 0)
+    box = {name: lambdas[PHYSICS] for name in names} if PHYSICS in lambdas else {}
     return [
-        MethodPrediction(
-            pedestrian=observed.pedestrian,
-            intersection=where,
-            method=name,
-            status=f"{FALLBACK_PHYSICS}:{flag}",
-            fallback_reason=flag,
-            clusters=(),
-            distance=None,
-            k=0,
-            T=0,
-            level=None if scale is None else float(level),
-            calibration=calibration,
-            sets=steps,
-            frame_flag=flag,
+        predictor._answer_of(
+            observed, info, name, outcome, sets, ((), None), box, calibration, frame_flag=flag
         )
         for name in names
     ]
@@ -442,9 +431,11 @@ def predict_windows(
     for i, (info, obs) in enumerate(zip(infos, batch, strict=True)):
         for name in names:
             out.append(
-                _answer(predictor, ctx, info, obs, name, outcomes.get((i, name)), lambdas, level)
+                _answer(
+                    predictor, ctx, info, obs, name, outcomes.get((i, name)), lambdas, calibration
+                )
             )
-    return [replace(a, calibration=calibration) for a in out]
+    return out
 
 
 def _answer(  # noqa: PLR0913, PLR0917 (the parts of one answer)
@@ -455,31 +446,15 @@ def _answer(  # noqa: PLR0913, PLR0917 (the parts of one answer)
     name: str,
     outcome: Outcome | None,
     lambdas: dict[str, np.ndarray],
-    level: float | None,
+    calibration: Calibration,
 ) -> MethodPrediction:
-    """One pedestrian's answer by one method, as :meth:`Predictor.predict` builds it."""
+    """One pedestrian's answer by one method from its batched outcome, built as
+    :meth:`Predictor.predict` builds it (``Predictor._answer_of``)."""
     if outcome is None or outcome.result is None:  # the physics bound, asked for or fallen to
         physics, sets = deliver(info, ctx, None, predictor.steps, predictor.a_max)
         outcome = outcome or physics
     else:
         sets = outcome.result.sets
-    clusters, distance = predictor._assignment(name, info, ctx)
-    scale = lambdas.get(name)
-    dt = ctx.options.dt
-    return MethodPrediction(
-        pedestrian=obs.pedestrian,
-        intersection=info.intersection,
-        method=name,
-        status=outcome.status,
-        fallback_reason=outcome.reason,
-        clusters=clusters,
-        distance=distance,
-        k=int(outcome.k_used),
-        T=0 if outcome.result is None else int(outcome.result.T),
-        level=None if scale is None else float(level),
-        calibration=UNCALIBRATED,
-        sets=tuple(
-            StepSet(k, k * dt, _scaled(z, scale, k))
-            for k, z in enumerate(sets[1 : predictor.steps + 1], start=1)
-        ),
+    return predictor._answer_of(
+        obs, info, name, outcome, sets, predictor._assignment(name, info, ctx), lambdas, calibration
     )

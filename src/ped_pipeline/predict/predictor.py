@@ -41,6 +41,7 @@ from ped_pipeline.selection.clusters import (
 )
 from ped_pipeline.selection.context import FoldContext, InstanceInfo, Method
 from ped_pipeline.selection.engine import deliver, prepare_fold
+from ped_pipeline.selection.fallback import Outcome
 from ped_pipeline.selection.history import HistoryBank, heading
 from ped_pipeline.selection.methods import methods as method_table
 from ped_pipeline.selection.oracle import UNAVAILABLE, label_chunk_values
@@ -304,7 +305,25 @@ class Predictor:
         R_k scaled by the method's λ_k, labelled with the calibration and the place."""
         select = None if name == PHYSICS else self.table[name].select
         outcome, sets = deliver(info, ctx, select, self.steps, self.a_max)
-        clusters, distance = self._assignment(name, info, ctx)
+        return self._answer_of(
+            obs, info, name, outcome, sets, self._assignment(name, info, ctx), lambdas, calibration
+        )
+
+    def _answer_of(  # noqa: PLR0913, PLR0917 (one argument per part of the answer)
+        self,
+        obs: Observed,
+        info: InstanceInfo,
+        name: str,
+        outcome: Outcome,
+        sets: Sequence[Zonotope],
+        assignment: tuple[tuple[int, ...], float | None],
+        lambdas: Mapping[str, np.ndarray],
+        calibration: Calibration,
+        frame_flag: str | None = None,
+    ) -> MethodPrediction:
+        """The answer from a computed outcome and its sets R_0 … R_S (the one builder of answers:
+        :meth:`predict` and the frame path alike): R_k scaled by λ_k, labelled."""
+        clusters, distance = assignment
         scale = lambdas.get(name)
         return MethodPrediction(
             pedestrian=obs.pedestrian,
@@ -324,6 +343,7 @@ class Predictor:
             ),
             fold=calibration.fold,
             new_intersection=not self.has_history(info.intersection),
+            frame_flag=frame_flag,
         )
 
     def predict_frame(
