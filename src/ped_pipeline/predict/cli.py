@@ -12,12 +12,18 @@ import logging
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from ped_pipeline.errors import UserError
 
 from .observed import read_track_file
+
+if TYPE_CHECKING:
+    from ped_pipeline.trajectories import IngestSettings
+
+    from .observed import Observed
 
 
 @contextmanager
@@ -155,15 +161,20 @@ def predict_command(  # noqa: PLR0913, PLR0917 (one argument per option)
         from .geojson import write_geojson
 
         logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(message)s")
+
+        def observed_tracks(settings: IngestSettings | None) -> list[Observed]:
+            return read_track_file(
+                tracks,
+                raw_format=raw_format,
+                track_id=track_id,
+                frame_rate=frame_rate,
+                intersection=intersection,
+                settings=settings,
+            )
+
+        observed_tracks(None)  # the file's own errors first, before a model is loaded
         predictor = load_predictor(model)
-        observed = read_track_file(
-            tracks,
-            raw_format=raw_format,
-            track_id=track_id,
-            frame_rate=frame_rate,
-            intersection=intersection,
-            settings=predictor.ingest,  # the run's kinematics
-        )
+        observed = observed_tracks(predictor.ingest)  # features derived as the run's chunks
         # SinD's intersections share coordinates: a file below an intersection's folder is of it.
         where = intersection or next(
             (part for part in tracks.resolve().parts if part in predictor.intersections), None

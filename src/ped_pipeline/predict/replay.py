@@ -34,7 +34,7 @@ from pydantic import Field
 from ped_pipeline.parameter_model import section
 from ped_pipeline.trajectories import DT, FEATURES, IngestSettings
 
-from .observed import OBSERVED, Observed, PredictInputError, read_tracks
+from .observed import OBSERVED, PredictInputError, read_tracks
 from .result import MethodPrediction
 
 if TYPE_CHECKING:
@@ -104,8 +104,8 @@ class Replay:
         intersection: where the recording was made (the regions drawn).
         regions: that intersection's regions (GeoJSON FeatureCollection) or None.
         latency: one row per tick: ``tick``, ``t`` (s), ``pedestrians`` (visible), ``predicted``
-            (answered with the method's sets), ``short_past`` (less past than a window: not
-            predicted by the one-at-a-time path), ``wall_ms``, ``cpu_ms``, ``over_budget``,
+            (answered with the method's sets), ``short_past`` (less past than a window:
+            answered with the calibrated box, flagged), ``wall_ms``, ``cpu_ms``, ``over_budget``,
             ``deadline_fallbacks``, ``late_start_ms`` (paced only: how late the tick began).
         frames: per tick, the visible pedestrians' past rows (``pedestrian t x y vx vy ax ay``).
         answers: per tick, the answers of :func:`_predict_tick`.
@@ -231,20 +231,16 @@ def _predict_tick(
     intersection: str,
     methods: Sequence[str] | None,
     level: float | None,
+    deadline_ms: float | None,
 ) -> list[MethodPrediction]:
     """One tick's prediction, the one call whose time is the tick's latency: every pedestrian of
-    ``frame`` with a full window, by the one-at-a-time path (``Predictor.predict`` of the batch);
-    pedestrians with less past are not answered here (counted as ``short_past``)."""
-    counts = frame.groupby("pedestrian", sort=False).size()
-    full = counts.index[counts.to_numpy() == OBSERVED]
-    if not len(full):
+    ``frame`` in one :meth:`Predictor.predict_frame` (less past than a window: the calibrated box,
+    flagged ``short_past``; not reached by ``deadline_ms``: the box, flagged ``deadline``)."""
+    if frame.empty:
         return []
-    rows = frame[frame["pedestrian"].isin(full)]
-    windows = rows[list(FEATURES)].to_numpy(dtype=np.float64).reshape(-1, OBSERVED, len(FEATURES))
-    observed = [
-        Observed(str(p), window, intersection) for p, window in zip(full, windows, strict=True)
-    ]
-    return predictor.predict(observed, intersection=intersection, methods=methods, level=level)
+    return predictor.predict_frame(
+        frame, intersection=intersection, methods=methods, level=level, deadline_ms=deadline_ms
+    )
 
 
 def _span(timeline: _Timeline, start_s: float | None, end_s: float | None, span_s: float):
@@ -365,7 +361,9 @@ def _replay(
     # first forward, lazy imports) that a running vehicle has paid long before.
     busy = next((f for f in frames if (f.groupby("pedestrian").size() == OBSERVED).any()), None)
     if busy is not None:
-        _predict_tick(predictor, busy, intersection=intersection, methods=names, level=level)
+        _predict_tick(
+            predictor, busy, intersection=intersection, methods=names, level=level, deadline_ms=None
+        )
     rows, answers = [], []
     clock = time.perf_counter()
     for k, frame in enumerate(frames):
@@ -377,12 +375,17 @@ def _replay(
             late = max(0.0, -wait * 1e3)
         wall, cpu = time.perf_counter(), time.process_time()
         answer = _predict_tick(
-            predictor, frame, intersection=intersection, methods=names, level=level
+            predictor,
+            frame,
+            intersection=intersection,
+            methods=names,
+            level=level,
+            deadline_ms=budget_ms,
         )
         wall_ms = (time.perf_counter() - wall) * 1e3
         cpu_ms = (time.process_time() - cpu) * 1e3
         samples = frame.groupby("pedestrian", sort=False).size()
-        answered = len({a.pedestrian for a in answer if getattr(a, "frame_flag", None) is None})
+        answered = len({a.pedestrian for a in answer if a.frame_flag is None})
         rows.append(
             {
                 "tick": first + k,
@@ -395,7 +398,7 @@ def _replay(
                 "over_budget": wall_ms > budget_ms,
                 # pedestrians predict_frame flags as not reached by its deadline
                 "deadline_fallbacks": len(
-                    {a.pedestrian for a in answer if getattr(a, "frame_flag", None) == "deadline"}
+                    {a.pedestrian for a in answer if a.frame_flag == "deadline"}
                 ),
                 "late_start_ms": late,
             }
