@@ -35,13 +35,13 @@ from ped_pipeline.selection.settings import LABELING, PHYSICS
 from ped_pipeline.trajectories import DT, FEATURES, IngestSettings
 
 from .observed import (
-    DT_TOLERANCE,
     OBSERVED,
     RAW_COLUMNS,
     Observed,
     PredictInputError,
     _finite,
     _increasing,
+    check_sample_times,
     from_raw,
     from_samples,
 )
@@ -106,7 +106,7 @@ def frame_pedestrians(
         rows = order[bounds[i] : bounds[i + 1]]
         who = f"pedestrian {name}"
         if samples and len(rows) >= OBSERVED:
-            _check_times(t[rows], who)
+            check_sample_times(t[rows], who)
             out.append(
                 FramePedestrian(from_samples(values[rows], name, where[i], settings=settings), True)
             )
@@ -140,19 +140,6 @@ def _intersections(
     for p, i in zip(pedestrian, place, strict=True):
         out[int(p)] = str(places[i])
     return out
-
-
-def _check_times(t: np.ndarray, who: str) -> None:
-    """The ``t`` checks of :func:`~.observed.from_samples` on a table: finite, increasing, and the
-    last 50 samples dt apart (±10 %)."""
-    _finite(t[:, None], ("t",), who)
-    _increasing(t, who)
-    step = float(np.median(np.diff(t[-OBSERVED:])))
-    if abs(step / DT - 1) > DT_TOLERANCE:
-        raise PredictInputError(
-            f"{who}: samples {step:.4g} s apart, expected dt={DT} s (10 Hz); give raw x, y, t "
-            "without vx vy ax ay to have them resampled"
-        )
 
 
 def _window_filled(t: np.ndarray) -> bool:

@@ -148,17 +148,22 @@ def from_samples(
     _enough(len(values), who)
     _finite(values, FEATURES, who)
     if t is not None:
-        _finite(t[:, None], ("t",), who)
-        _increasing(t, who)
-        step = float(np.median(np.diff(t[-OBSERVED:])))
-        if abs(step / DT - 1) > DT_TOLERANCE:
-            raise PredictInputError(
-                f"{who}: samples {step:.4g} s apart, expected dt={DT} s (10 Hz); give raw x, y, t "
-                "without vx vy ax ay to have them resampled"
-            )
+        check_sample_times(t, who)
     return Observed(
         str(pedestrian), observed_features(values, settings)[-OBSERVED:].copy(), intersection
     )
+
+
+def check_sample_times(t: np.ndarray, who: str) -> None:
+    """The ``t`` of samples: finite, increasing, and the last 50 dt apart (±10 %)."""
+    _finite(t[:, None], ("t",), who)
+    _increasing(t, who)
+    step = float(np.median(np.diff(t[-OBSERVED:])))
+    if abs(step / DT - 1) > DT_TOLERANCE:
+        raise PredictInputError(
+            f"{who}: samples {step:.4g} s apart, expected dt={DT} s (10 Hz); give raw x, y, t "
+            "without vx vy ax ay to have them resampled"
+        )
 
 
 def _numbers(table: pd.DataFrame, columns: Sequence[str], who: str) -> np.ndarray:

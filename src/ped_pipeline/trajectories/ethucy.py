@@ -19,7 +19,7 @@ from .quarantine import Source, drop_duplicates_and_time_reversals, numeric_rows
 from .tokenise import field_table, numbered_lines
 from .track_ids import split_at
 from .validators import SettingsError
-from .xy import _check_xy_frame_rate, _step_speeds
+from .xy import reject_spikes
 
 if TYPE_CHECKING:  # ingest imports this module
     from .ingest import IngestSettings
@@ -65,14 +65,7 @@ def parse_ethucy(
     samples = _on_grid(samples, settings, source)
     samples = drop_duplicates_and_time_reversals(samples, "frame", source)
     samples["t_source"] = samples["grid"] * settings.dt
-    into, out_of = _step_speeds(samples)
-    _check_xy_frame_rate(into, settings, source.file)
-    # A row reached and left too fast is a spike; a single too-fast step is a jump: a new part.
-    spike = (into > settings.max_speed) & (out_of > settings.max_speed)
-    samples = source.reject(
-        samples, spike, f"moves faster than ingest.max_speed={settings.max_speed:g} m/s"
-    )
-    into, _ = _step_speeds(samples)
+    samples, into = reject_spikes(samples, settings, source)
     grid_step = samples.groupby("raw_id", sort=False)["grid"].diff()
     _check_grid_step(grid_step, settings, source.file)
     breaks = (grid_step > 1).to_numpy() | (into > settings.max_speed)

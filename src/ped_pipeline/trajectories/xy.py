@@ -31,6 +31,22 @@ def _step_speeds(samples: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     return into.to_numpy(dtype=float), out_of.to_numpy(dtype=float)
 
 
+def reject_spikes(
+    samples: pd.DataFrame, settings: IngestSettings, source: Source
+) -> tuple[pd.DataFrame, np.ndarray]:
+    """After the frame-rate check, the rows reached and left faster than ``ingest.max_speed``
+    quarantined (spikes; a single too-fast step is a jump, split by the caller): the rows kept and
+    each one's speed from the row before."""
+    into, out_of = _step_speeds(samples)
+    _check_xy_frame_rate(into, settings, source.file)
+    spike = (into > settings.max_speed) & (out_of > settings.max_speed)
+    samples = source.reject(
+        samples, spike, f"moves faster than ingest.max_speed={settings.max_speed:g} m/s"
+    )
+    into, _ = _step_speeds(samples)
+    return samples, into
+
+
 def _check_xy_frame_rate(into: np.ndarray, settings: IngestSettings, file: str) -> None:
     """A ``frame_rate`` that makes a tenth of the file's steps faster than any pedestrian is wrong.
 
@@ -81,14 +97,7 @@ def parse_xy(text: str, source: Source, settings: IngestSettings) -> tuple[pd.Da
         return pd.DataFrame(), 0, {}
     samples = drop_duplicates_and_time_reversals(samples, "frame", source)
     samples["t_source"] = samples["frame"] / settings.frame_rate
-    into, out_of = _step_speeds(samples)
-    _check_xy_frame_rate(into, settings, source.file)
-    # A row reached and left too fast is a spike; a single too-fast step is a jump: a new part.
-    spike = (into > settings.max_speed) & (out_of > settings.max_speed)
-    samples = source.reject(
-        samples, spike, f"moves faster than ingest.max_speed={settings.max_speed:g} m/s"
-    )
-    into, _ = _step_speeds(samples)
+    samples, into = reject_spikes(samples, settings, source)
     steps = frame_steps(samples)
     median_step = steps.median()
     max_step = settings.gap_factor * (median_step if np.isfinite(median_step) else 1.0)
