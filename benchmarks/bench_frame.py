@@ -29,9 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import sys
-import tempfile
 import threading
 import time
 import urllib.error
@@ -47,7 +45,14 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_predict import build_run, percentiles, replicated, rss_mb, serve  # noqa: E402
+from bench_predict import (  # noqa: E402
+    build_run,
+    on_one_core_in_temp_folder,
+    percentiles,
+    replicated,
+    rss_mb,
+    serve,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 SIZES = (1, 8, 32, 64)
@@ -156,16 +161,7 @@ def main() -> None:
     parser.add_argument(
         "--out", type=Path, default=ROOT / "benchmarks" / "results" / "bench_frame.json"
     )
-    args = parser.parse_args()
-
-    import torch
-
-    torch.set_num_threads(1)
-    work = Path(tempfile.mkdtemp(prefix="bench_frame_"))
-    try:
-        run(args, work)
-    finally:
-        shutil.rmtree(work, ignore_errors=True)
+    on_one_core_in_temp_folder(run, parser.parse_args(), "bench_frame_")
 
 
 def run(args: argparse.Namespace, work: Path) -> None:

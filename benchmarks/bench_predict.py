@@ -36,6 +36,7 @@ import sys
 import tempfile
 import time
 import urllib.request
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -182,12 +183,18 @@ def main() -> None:
     parser.add_argument(
         "--out", type=Path, default=ROOT / "benchmarks" / "results" / "bench_predict.json"
     )
-    args = parser.parse_args()
+    on_one_core_in_temp_folder(run, parser.parse_args(), "bench_predict_")
 
+
+def on_one_core_in_temp_folder(
+    run: Callable[[argparse.Namespace, Path], None], args: argparse.Namespace, prefix: str
+) -> None:
+    """``run(args, work)`` with torch at one thread, ``work`` a temp folder removed afterwards
+    (bench_predict and bench_frame)."""
     import torch
 
     torch.set_num_threads(1)
-    work = Path(tempfile.mkdtemp(prefix="bench_predict_"))
+    work = Path(tempfile.mkdtemp(prefix=prefix))
     try:
         run(args, work)
     finally:
