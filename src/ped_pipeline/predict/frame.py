@@ -44,6 +44,7 @@ from .observed import (
     check_sample_times,
     from_raw,
     from_samples,
+    observed_features,
 )
 from .predictor import Calibration, Predictor
 from .result import UNCALIBRATED, MethodPrediction
@@ -116,7 +117,7 @@ def frame_pedestrians(
                 FramePedestrian(from_raw(x, y, t[rows], name, where[i], settings=settings), True)
             )
         else:
-            past = _short_past(values[rows], t[rows], samples, who)
+            past = _short_past(values[rows], t[rows], samples, who, settings)
             out.append(FramePedestrian(Observed(name, past, where[i]), False))
     return out
 
@@ -150,14 +151,17 @@ def _window_filled(t: np.ndarray) -> bool:
     return int(np.floor((t[-1] - t[0]) / DT + 1e-9)) + 1 >= OBSERVED
 
 
-def _short_past(values: np.ndarray, t: np.ndarray, samples: bool, who: str) -> np.ndarray:
-    """(n, 6) x y vx vy ax ay of a pedestrian with less past than the window: its samples, or
-    for raw positions the backward differences as velocity (0 with one row), no acceleration."""
+def _short_past(
+    values: np.ndarray, t: np.ndarray, samples: bool, who: str, settings: IngestSettings | None
+) -> np.ndarray:
+    """(n, 6) x y vx vy ax ay of a pedestrian with less past than the window: its samples with
+    vx … ay as the run's ingest derives them (``settings``), or for raw positions (off the dt
+    grid) the backward differences as velocity (0 with one row), no acceleration."""
     _finite(values, FEATURES if samples else RAW_COLUMNS, who)
     _finite(t[:, None], ("t",), who)
     _increasing(t, who)
-    if samples:
-        return values
+    if samples:  # vx … ay derived as for a full window (the run's kinematics)
+        return observed_features(values, settings)
     xy = values[:, :2]
     velocity = np.zeros_like(xy)
     if len(xy) > 1:
