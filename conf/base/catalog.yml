@@ -62,6 +62,26 @@ data_processing_metrics:
   type: kedro_mlflow.io.metrics.MlflowMetricsHistoryDataset
   prefix: data_processing_metrics  # without a prefix kedro-mlflow replaces the dataset, with a warning
 
+chunk_context:   # one row per chunk: signal, region, crosswalk and motion at its t₀ (docs/data.md, "Context")
+  type: ped_pipeline.datasets.atomic.ParquetDataset
+  filepath: ${globals:data_root}/04_feature/chunk_context.parquet
+  metadata:
+    kedro-viz:
+      layer: feature
+
+context_report:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: ped_pipeline.datasets.atomic.JSONDataset
+    filepath: ${globals:data_root}/08_reporting/context_report.json
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+context_metrics:
+  type: kedro_mlflow.io.metrics.MlflowMetricsHistoryDataset
+  prefix: context_metrics
+
 # ---------------------------------------------------------------- cluster
 raw_features:
   type: ped_pipeline.datasets.stamps.StampedParquetDataset

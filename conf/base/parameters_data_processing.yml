@@ -36,3 +36,21 @@ split:
   fractions: {train: 0.7, validation: 0.2, test: 0.1}   # of the tracks of each recording
   seed: 42
   test_recordings: []     # glob patterns of recordings held out whole for test
+
+# Context of every chunk at its last observed time t₀ (docs/data.md, "Context"): the signal of the
+# crosswalk the pedestrian is on or faces, the region at p₀, standing or walking. Past only.
+context:
+  standing_speed: 0.3     # m/s at t₀: slower is standing (the issue's measured split of CV errors)
+  facing_distance: 5.0    # m: off a crosswalk, the nearest crosswalk at most this far is the one faced
+  time_key: timestamp     # the light table's clock: timestamp(ms) = the tracks' timestamp_ms (raw_frame: RawFrameID / 3 × dt)
+  light_files: ["TrafficLight*.csv", "Traffic_Lights.csv"]   # a recording's light file, in its folder
+  recording_lights: {}    # light file (relative to raw_dir) → globs of the recordings it serves (folders without one)
+  regions_file: regions.geojson   # in an intersection's folder below raw_dir when `intersections` gives none (the demo's)
+  # intersection → crosswalk arm → the light columns governing it (its state when they agree).
+  # The demo's own plan (ped_pipeline.demo.lights): one pedestrian light per arm.
+  signals:
+    Demo:
+      N: ["Pedestrian Traffic light N"]
+      E: ["Pedestrian Traffic light E"]
+      S: ["Pedestrian Traffic light S"]
+      W: ["Pedestrian Traffic light W"]

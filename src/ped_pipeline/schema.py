@@ -27,6 +27,7 @@ from ped_pipeline.predict.settings import PredictSettings
 from ped_pipeline.scale.search import TuneSettings
 from ped_pipeline.selection.settings import ReachabilitySettings, with_dt
 from ped_pipeline.trajectories import ChunkingSettings, IngestSettings
+from ped_pipeline.trajectories.context import ContextSettings
 from ped_pipeline.trajectories.filtering import FilterSettings
 from ped_pipeline.trajectories.split import SplitSettings
 
@@ -72,6 +73,7 @@ class Parameters(BaseModel):
     filter: FilterSettings = Field(default_factory=FilterSettings)
     chunking: ChunkingSettings = Field(default_factory=ChunkingSettings)
     split: SplitSettings = Field(default_factory=SplitSettings)
+    context: ContextSettings = Field(default_factory=ContextSettings)
     demo: DemoSettings = Field(default_factory=DemoSettings)
     demo_scoring: DemoScoringSettings = Field(default_factory=DemoScoringSettings)
     train: TrainSettings = Field(default_factory=TrainSettings)

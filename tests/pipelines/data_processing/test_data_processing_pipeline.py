@@ -30,6 +30,9 @@ PARAMS = {
         "seed": 3,
         "test_recordings": ["B/*"],
     },
+    "raw_dir": "no_raw_dir_here",  # the context node finds no lights or maps: all unknown
+    "context": {},
+    "reachability.regions": {},
 }
 
 

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
+from pathlib import Path
 
 import pandas as pd
 
 from ped_pipeline.constants import RAW_TRACK_FILE
+from ped_pipeline.selection.regions import intersection_regions, load_regions
+from ped_pipeline.selection.settings import RegionSettings
 from ped_pipeline.trajectories import (
     ChunkingSettings,
     IngestSettings,
@@ -16,6 +19,12 @@ from ped_pipeline.trajectories import (
     ingest_recordings,
     split_report,
     split_tracks,
+)
+from ped_pipeline.trajectories.context import (
+    ContextMap,
+    ContextSettings,
+    join_context,
+    recording_signals,
 )
 from ped_pipeline.trajectories.filtering import FilterSettings
 from ped_pipeline.trajectories.split import SplitSettings
@@ -158,3 +167,52 @@ def summarise(
     if dropped:
         logger.info("dropped %d track(s) whole: %s", len(dropped), ", ".join(sorted(dropped)))
     return report, {k: {"value": float(v), "step": 0} for k, v in metrics.items()}
+
+
+def join_chunk_context(  # noqa: PLR0913, PLR0917 (a node: Kedro passes its inputs by position)
+    chunks: pd.DataFrame,
+    raw_dir: str,
+    dt: float,
+    intersections: dict | None,
+    context: dict,
+    regions: dict,
+) -> tuple[pd.DataFrame, dict, dict]:
+    """Every chunk's context at its t₀ (signal, region, crosswalk, motion), its counts and metrics.
+
+    Regions as the labeling oracle derives them (``intersections``, ``reachability.regions``), or
+    the intersection folder's ``context.regions_file`` below ``raw_dir`` (the demo's); lights from
+    each recording's light file (``context.light_files``, ``context.recording_lights``).
+    """
+    settings = ContextSettings.from_params(context)
+    region_settings = RegionSettings.from_params(regions)
+    collections = intersection_regions(
+        intersections,
+        raw_dir,
+        sidewalk_width=region_settings.sidewalk_width,
+        crosswalk_margin=region_settings.crosswalk_margin,
+    )
+    for name in sorted(set(chunks["intersection"]) - set(collections)):
+        own = Path(raw_dir) / name / settings.regions_file
+        if own.is_file():
+            collections[name] = load_regions(own)
+    maps = {name: ContextMap.from_geojson(c) for name, c in collections.items()}
+    recordings = dict(chunks[["recording", "intersection"]].drop_duplicates().to_numpy())
+    signals, sources = recording_signals(recordings, raw_dir, settings, dt)
+    table, report = join_context(chunks, maps, signals, settings)
+    report["light_files"] = sources
+    report["maps"] = sorted(maps)
+    logger.info(
+        "context of %d chunks: signal %s; region %s; motion %s; unknown signal by reason %s",
+        report["chunks"],
+        report["signal_state"],
+        report["region"],
+        report["motion"],
+        report["signal_unknown_by_reason"],
+    )
+    metrics = {
+        "chunks": report["chunks"],
+        **{f"signal_{k}": v for k, v in report["signal_state"].items()},
+        **{f"region_{k}": v for k, v in report["region"].items()},
+        **{f"motion_{k}": v for k, v in report["motion"].items()},
+    }
+    return table, report, {k: {"value": float(v), "step": 0} for k, v in metrics.items()}

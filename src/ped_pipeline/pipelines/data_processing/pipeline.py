@@ -1,8 +1,17 @@
-"""data_processing: settings checked, then raw recordings → tracks → chunks → track_split."""
+"""data_processing: settings checked, then raw recordings → tracks → chunks → track_split, and
+the context of every chunk at its t₀ (chunk_context)."""
 
 from kedro.pipeline import Node, Pipeline
 
-from .nodes import check_settings, filter_tracks, ingest, make_chunks, make_split, summarise
+from .nodes import (
+    check_settings,
+    filter_tracks,
+    ingest,
+    join_chunk_context,
+    make_chunks,
+    make_split,
+    summarise,
+)
 
 
 def create_pipeline(**kwargs) -> Pipeline:
@@ -44,6 +53,19 @@ def create_pipeline(**kwargs) -> Pipeline:
                 inputs=["chunks", "params:split"],
                 outputs=["track_split", "split_report"],
                 name="make_split_node",
+            ),
+            Node(
+                join_chunk_context,
+                inputs=[
+                    "chunks",
+                    "params:raw_dir",
+                    "params:dt",
+                    "params:intersections",
+                    "params:context",
+                    "params:reachability.regions",
+                ],
+                outputs=["chunk_context", "context_report", "context_metrics"],
+                name="join_chunk_context_node",
             ),
             Node(
                 summarise,
