@@ -29,6 +29,7 @@ def light_table() -> pd.DataFrame:
             "A": [0, 1, 1, 3, 0],
             "B": [0, 1, 1, 3, 1],
             "Other": [0, 0, 1, 1, 1],  # a change of another light: rows 2 and 4 repeat A, B
+            "Broken": [0, 1, np.nan, 2, 1],  # no code, and a code SinD does not have
         }
     )
 
@@ -42,6 +43,14 @@ def test_forward_fill_age_and_disagreement():
     # 20 s (the repeat at 25 s is no change); yellow from 30 s; A and B disagree from 40 s.
     assert list(state) == [UNKNOWN, "red", "red", "green", "green", "green", "yellow", UNKNOWN]
     np.testing.assert_allclose(age, [np.nan, np.nan, np.nan, 0.0, 2.0, 7.0, 1.0, np.nan])
+    broken = crosswalk_signal(table, ("Broken",), light_times(table, "timestamp", DT, "t"), "t")
+    assert list(broken.at(np.array([12.0, 22.0, 27.0, 32.0, 41.0]))[0]) == [
+        "red",
+        "green",
+        UNKNOWN,
+        UNKNOWN,
+        "green",
+    ]
 
 
 def test_time_key_timestamp_and_raw_frame():
@@ -60,17 +69,15 @@ def test_missing_light_column_names_file_and_columns():
         crosswalk_signal(table, ("A", "C"), light_times(table, "timestamp", DT, "x"), "lights.csv")
 
 
-def crosswalk_map() -> ContextMap:
+def box(x0, y0, x1, y1) -> dict:
+    return {"type": "Polygon", "coordinates": [[[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]]]}
+
+
+def crosswalk_map(*extra: dict) -> ContextMap:
     """A north crosswalk x ∈ [−2, 2], y ∈ [10, 30] (axis along y, 20 m); road around it; a
-    sidewalk north of the road (y ∈ [30, 40])."""
-
-    def box(x0, y0, x1, y1):
-        return {
-            "type": "Polygon",
-            "coordinates": [[[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]]],
-        }
-
+    sidewalk north of the road (y ∈ [30, 40]); ``extra`` features."""
     features = [
+        *extra,
         {
             "type": "Feature",
             "properties": {"region": "crosswalk", "arm": "N"},
@@ -111,6 +118,21 @@ def test_region_arm_and_distance_to_far_end():
     ]
     assert list(arm) == ["N", "N", "N", "N", UNKNOWN, UNKNOWN, UNKNOWN, UNKNOWN]
     np.testing.assert_allclose(remaining, [15, 5, 18, 23, np.nan, np.nan, np.nan, np.nan])
+
+
+def test_a_walker_where_crosswalks_overlap_is_on_the_one_along_its_heading():
+    east = {
+        "type": "Feature",
+        "properties": {"region": "crosswalk", "arm": "E"},
+        "geometry": box(-2, 10, 20, 14),  # axis along x, 22 m, overlapping the north one
+    }
+    points = np.array([[0.0, 12.0]] * 3)
+    velocity = np.array([[0.0, 1.0], [1.0, 0.0], [0.0, 0.0]])
+    walking = np.array([True, True, False])
+    _, arm, remaining = crosswalk_map(east).locate(points, velocity, walking, 5.0)
+    # North: to y = 30; east: to x = 20; standing in both: the first arm (E), its farther end.
+    assert list(arm) == ["N", "E", "E"]
+    np.testing.assert_allclose(remaining, [18.0, 20.0, 20.0])
 
 
 def chunk_table(speeds: np.ndarray, start: tuple[float, float], t_start: float) -> pd.DataFrame:

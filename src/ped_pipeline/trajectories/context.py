@@ -154,10 +154,11 @@ def crosswalk_signal(
             f"{[c for c in table.columns if c not in ('RawFrameID', 'timestamp(ms)')]}"
         )
     order = np.argsort(times, kind="stable")
-    codes = table[list(lights)].to_numpy()[order]
-    agree = (codes == codes[:, :1]).all(axis=1)
-    states = np.array([SIGNAL_STATES.get(int(c), UNKNOWN) for c in codes[:, 0]], dtype=object)
-    states[~agree] = UNKNOWN
+    codes = table[list(lights)].apply(pd.to_numeric, errors="coerce").to_numpy(float)[order]
+    states = np.full(len(codes), UNKNOWN, dtype=object)
+    for code, name in SIGNAL_STATES.items():
+        states[codes[:, 0] == code] = name
+    states[~(codes == codes[:, :1]).all(axis=1)] = UNKNOWN  # disagreeing (NaN never agrees)
     t = times[order]
     change = np.r_[False, states[1:] != states[:-1]]
     # Carry each change's time forward over the rows that repeat its state.
@@ -300,9 +301,13 @@ class ContextMap:
         region[on_crosswalk] = "crosswalk"
         near = (distance <= facing_distance) & towards
         prefer = np.where((near & aligned).any(axis=1, keepdims=True), near & aligned, near)
+        # Where crosswalks overlap (corners), a walker is on the one along its heading.
+        on_aligned = np.where(
+            (inside & aligned).any(axis=1, keepdims=True), inside & aligned, inside
+        )
         choice = np.where(
             on_crosswalk,
-            np.argmax(inside, axis=1),
+            np.argmax(on_aligned, axis=1),
             np.argmin(np.where(prefer, distance, np.inf), axis=1),
         )
         has_arm = on_crosswalk | near.any(axis=1)
