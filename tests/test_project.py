@@ -25,7 +25,16 @@ LAYERS = {
     "reporting",
 }
 STAGES = ("data_processing", "train", "embed", "cluster", "reachability", "evaluation", "predictor")
-PIPELINES = {*STAGES, "demo_data", "demo_scoring", "demo", "tianjin_scenarios", "tune", "replay"}
+PIPELINES = {
+    *STAGES,
+    "demo_data",
+    "demo_scoring",
+    "demo",
+    "tianjin_scenarios",
+    "tune",
+    "replay",
+    "nested_selection",
+}
 LAYER_ORDER = (
     "raw",
     "intermediate",

@@ -638,6 +638,37 @@ tune_metrics:  # tune.best_objective, tune.trials_finished, tune.trials_failed o
     kedro-viz:
       layer: reporting
 
+# ---------------------------------------------------------------- nested_selection (docs/calibration.md)
+# kedro run --pipelines=nested_selection: leave-one-intersection-out, the setting chosen on the others.
+nested_selection_table:  # one row per held-out intersection x method x level: chosen setting, n, coverage, mean area, ratio to the box, intervals
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: ped_pipeline.datasets.atomic.CSVDataset
+    filepath: ${globals:data_root}/08_reporting/nested_selection.csv
+    save_args:
+      index: false
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+nested_selection_candidates:  # one row per held-out intersection x candidate: its values, objective (m²), chosen
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: ped_pipeline.datasets.atomic.CSVDataset
+    filepath: ${globals:data_root}/08_reporting/nested_selection_candidates.csv
+    save_args:
+      index: false
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+nested_selection_metrics:  # nested.<intersection>.default.{coverage,mean_area,ratio_to_box,n}_<level>
+  type: kedro_mlflow.io.metrics.MlflowMetricsHistoryDataset
+  prefix: nested
+  metadata:
+    kedro-viz:
+      layer: reporting
+
 # ---------------------------------------------------------------- replay (docs/predict.md, "Replay")
 # kedro run --pipelines=replay: one recording replayed through the predictor, tick by tick.
 replay_latency:  # one row per 10 Hz tick: pedestrians, predicted, short_past, wall_ms, cpu_ms, over_budget, ...

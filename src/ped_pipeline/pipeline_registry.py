@@ -23,6 +23,7 @@ from ped_pipeline.pipelines import (
     embed,
     evaluation,
     method_resources,
+    nested_selection,
     predictor,
     reachability,
     replay,
@@ -53,10 +54,12 @@ SCENARIOS: dict[str, Callable[..., Pipeline]] = {
     "tianjin_scenarios": tianjin_scenarios.create_pipeline,
 }
 # Pipelines that run only when named: the hyperparameter search (extra `ray`, docs/scale.md) and
-# the replay of a recording through a finished run's predictor (docs/predict.md, "Replay").
+# the replay of a recording through a finished run's predictor (docs/predict.md, "Replay") and
+# nested leave-one-intersection-out selection (docs/calibration.md).
 ON_REQUEST: dict[str, Callable[..., Pipeline]] = {
     "tune": tune.create_pipeline,
     "replay": replay.create_pipeline,
+    "nested_selection": nested_selection.create_pipeline,
 }
 
 

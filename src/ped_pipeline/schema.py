@@ -24,6 +24,7 @@ from ped_pipeline.evaluation.settings import EvaluationSettings
 from ped_pipeline.parameter_model import SECTION_CONFIG, key_tree
 from ped_pipeline.predict.replay import ReplaySettings
 from ped_pipeline.predict.settings import PredictSettings
+from ped_pipeline.scale.nested_selection import NestedSelectionSettings
 from ped_pipeline.scale.search import TuneSettings
 from ped_pipeline.selection.settings import ReachabilitySettings, with_dt
 from ped_pipeline.trajectories import ChunkingSettings, IngestSettings
@@ -81,6 +82,7 @@ class Parameters(BaseModel):
     evaluation: EvaluationSettings = Field(default_factory=EvaluationSettings)
     calibration: CalibrationSettings = Field(default_factory=CalibrationSettings)
     tune: TuneSettings = Field(default_factory=TuneSettings)
+    nested_selection: NestedSelectionSettings = Field(default_factory=NestedSelectionSettings)
     predict: PredictSettings = Field(default_factory=PredictSettings)
     replay: ReplaySettings = Field(default_factory=ReplaySettings)
 

@@ -372,10 +372,13 @@ def encoder_mse(
     return float(fitted.result.best_validation_loss)
 
 
-def calibrated_area(params: Mapping[str, Any], data: SearchData, settings: TuneSettings) -> float:
+def calibrated_area(
+    params: Mapping[str, Any], data: SearchData, settings: TuneSettings, *, n_jobs: int = 1
+) -> float:
     """Mean calibrated area (m²) of ``settings.method`` at coverage ``settings.coverage`` and the
     final step, cross-conformal over an inner CV by track of the train + validation tracks
-    (``evaluation.inner_cv``, the measure of the predictor's default method too)."""
+    (``evaluation.inner_cv``, the measure of the predictor's default method too); ``n_jobs``:
+    the engine's process pool over the instances."""
     evaluation = EvaluationSettings.from_params(params["evaluation"])
     embeddings = None
     if settings.method == "transformer_clusters" and not evaluation.retrain_encoder:
@@ -392,6 +395,7 @@ def calibrated_area(params: Mapping[str, Any], data: SearchData, settings: TuneS
         products=products,
         methods=[settings.method],
         inner_folds=settings.inner_folds,
+        n_jobs=n_jobs,
     )
     areas = calibrated_mean_areas(gauges, [settings.coverage])
     return float(areas["mean_area"].iloc[0])
