@@ -177,10 +177,15 @@ def test_cli_help_and_one_line_errors(tmp_path: Path) -> None:
         "track_id,frame_id,timestamp_ms,agent_type,x,y,vx,vy,ax,ay\n"
         + "\n".join(f"P1,{i},{100.1 * i},pedestrian,{0.1 * i},0,1,0,0,0" for i in range(5))
     )
+    # The file must exist before a model is loaded; its window is the run's (the model's).
+    missing = cli(
+        "--model", str(tmp_path), "--tracks", str(tmp_path / "none.csv"), "--out", "o.json"
+    )
+    assert missing.returncode == 1 and "none.csv: no such file" in missing.stderr
     failed = cli(
         "--model", str(tmp_path), "--tracks", str(short), "--out", str(tmp_path / "o.json")
     )
     assert failed.returncode == 1
     assert failed.stderr.strip().splitlines()[-1].startswith("Error: ")
-    assert "need >= 50 samples, got 5" in failed.stderr
+    assert str(tmp_path) in failed.stderr.strip().splitlines()[-1]  # not a predictor folder
     assert cli("--tracks", str(short)).returncode == 2

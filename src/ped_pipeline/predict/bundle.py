@@ -7,7 +7,7 @@ folder) and what :meth:`Predictor.from_folder` reads::
 
     predictor/
       manifest.json                 format version, SHA-256 of every file below (integrity stamp)
-      settings.json                 reachability, cluster, evaluation, embed, predict and ingest parameters, a_max
+      settings.json                 reachability, cluster, evaluation, embed, predict, ingest and chunking parameters, a_max
       encoder.pt, normalisation.json   the encoder and its input normalisation (optional)
       raw_standardiser.json         the raw space's standardiser (optional)
       raw_index.ann/.json, transformer_index.ann/.json   the cluster stage's indexes (optional)
@@ -52,8 +52,8 @@ class PredictorBundle:
     """The products and parameters of a run that inference needs (see the module docstring).
 
     ``parameters``: ``{"reachability": ..., "cluster": ..., "evaluation": ..., "embed": ...,
-    "predict": ..., "ingest": ..., "intersections": [...]}`` as the run had them; ``a_max``: the physics bound's
-    acceleration as the run resolved it (``auto`` calibrated on the validation tracks);
+    "predict": ..., "ingest": ..., "chunking": ..., "intersections": [...]}`` as the run had them;
+    ``a_max``: the physics bound's acceleration as the run resolved it (``auto`` calibrated on the validation tracks);
     ``default_method``: ``{"method": name, "level": q, "table": [rows]}`` (the run's choice,
     ``predict.default_method.default_method_choice``), or None.
     """

@@ -12,18 +12,12 @@ import logging
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import click
 
 from ped_pipeline.errors import UserError
 
-from .observed import read_track_file
-
-if TYPE_CHECKING:
-    from ped_pipeline.trajectories import IngestSettings
-
-    from .observed import Observed
+from .observed import PredictInputError, read_track_file
 
 
 @contextmanager
@@ -84,12 +78,14 @@ def answer_notes(predictor, predictions, *, methods: bool) -> list[str]:
     "--tracks",
     required=True,
     type=click.Path(dir_okay=False, path_type=Path),
-    help="A SinD Ped_smoothed_tracks.csv or an xy file (frame, agent id, x, y).",
+    help="A SinD Ped_smoothed_tracks.csv, an xy file (frame, agent id, x, y) or an ETH/UCY file "
+    "(frame ped x y, no header).",
 )
 @click.option(
     "--track-id",
     default=None,
-    help="Only this track (default: every track with >= 50 samples, from its last 50).",
+    help="Only this track (default: every track with the run's observed window, from its last "
+    "samples: 50 for SinD, 8 for ETH/UCY).",
 )
 @click.option(
     "--method",
@@ -113,16 +109,16 @@ def answer_notes(predictor, predictions, *, methods: bool) -> list[str]:
 @click.option(
     "--format",
     "raw_format",
-    type=click.Choice(["sind", "xy"]),
+    type=click.Choice(["sind", "xy", "ethucy"]),
     default=None,
-    help="File format (default: from the header).",
+    help="File format (default: from the header; an ETH/UCY file has none: name it).",
 )
 @click.option(
     "--frame-rate",
     type=float,
     default=10.0,
     show_default=True,
-    help="xy files: frames per second of the frame numbers.",
+    help="xy and ETH/UCY files: frames per second of the frame numbers (ETH/UCY: 25).",
 )
 @click.option(
     "--out",
@@ -162,19 +158,18 @@ def predict_command(  # noqa: PLR0913, PLR0917 (one argument per option)
 
         logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(message)s")
 
-        def observed_tracks(settings: IngestSettings | None) -> list[Observed]:
-            return read_track_file(
-                tracks,
-                raw_format=raw_format,
-                track_id=track_id,
-                frame_rate=frame_rate,
-                intersection=intersection,
-                settings=settings,
-            )
-
-        observed_tracks(None)  # the file's own errors first, before a model is loaded
+        if not tracks.is_file():  # before a model is loaded
+            raise PredictInputError(f"{tracks}: no such file")
         predictor = load_predictor(model)
-        observed = observed_tracks(predictor.ingest)  # features derived as the run's chunks
+        # read as the run read its chunks: its dt, window and kinematics (ETH/UCY's grid is 0.4 s)
+        observed = read_track_file(
+            tracks,
+            raw_format=raw_format,
+            track_id=track_id,
+            frame_rate=frame_rate,
+            intersection=intersection,
+            settings=predictor.ingest,
+        )
         # SinD's intersections share coordinates: a file below an intersection's folder is of it.
         where = intersection or next(
             (part for part in tracks.resolve().parts if part in predictor.intersections), None

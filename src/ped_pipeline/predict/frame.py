@@ -1,8 +1,8 @@
 """A frame: every pedestrian visible at one time, predicted in one call (docs/predict.md, "Frames").
 
 A frame is a table of rows grouped by pedestrian with a time column (``pedestrian``, ``t`` in s,
-``x``, ``y``; optional ``vx vy ax ay`` samples at 10 Hz, ``intersection``): each pedestrian is
-predicted from its last observed window (the last 50 samples, :mod:`.observed`). A pedestrian
+``x``, ``y``; optional ``vx vy ax ay`` samples at dt, ``intersection``): each pedestrian is
+predicted from its last observed window (the run's W samples, :mod:`.observed`). A pedestrian
 with less past than the window, or one not reached by ``deadline_ms``, is answered with the
 calibrated physics box and flagged (``MethodPrediction.frame_flag``), never skipped.
 """
@@ -32,10 +32,9 @@ from ped_pipeline.selection.context import FoldContext, InstanceInfo
 from ped_pipeline.selection.engine import choose, deliver
 from ped_pipeline.selection.fallback import FALLBACK_PHYSICS, Outcome
 from ped_pipeline.selection.settings import LABELING, PHYSICS
-from ped_pipeline.trajectories import DT, FEATURES, IngestSettings
+from ped_pipeline.trajectories import FEATURES, IngestSettings
 
 from .observed import (
-    OBSERVED,
     RAW_COLUMNS,
     Observed,
     PredictInputError,
@@ -45,6 +44,8 @@ from .observed import (
     from_raw,
     from_samples,
     observed_features,
+    samples_on_grid,
+    window_of,
 )
 from .predictor import Calibration, Predictor
 from .result import UNCALIBRATED, MethodPrediction
@@ -65,7 +66,7 @@ CACHE_BYTES = 256 * 2**20
 @dataclass(frozen=True)
 class FramePedestrian:
     """One pedestrian of a frame: its observed window (``complete``), or, with less past, the rows
-    it has (``past`` (n, 6), n < 50: p₀, v₀ and heading of its physics box)."""
+    it has (``past`` (n, 6), n < W: p₀, v₀ and heading of its physics box)."""
 
     observed: Observed
     complete: bool
@@ -75,11 +76,12 @@ def frame_pedestrians(
     frame: pd.DataFrame, intersection: str | None = None, settings: IngestSettings | None = None
 ) -> list[FramePedestrian]:
     """The pedestrians of a frame table, in the order they first appear, each from its rows sorted
-    by ``t``: samples at 10 Hz (``vx vy ax ay`` given, the last 50 used, checked as
+    by ``t``: samples at dt (``vx vy ax ay`` given, the last W used, checked as
     :func:`~.observed.from_samples` checks a table) or raw positions (``x y t`` only, resampled
     by :func:`~.observed.from_raw`). Every problem but a short past is a
     :class:`PredictInputError` naming the pedestrian. The table is read into arrays once;
-    ``settings``: the run's ``ingest`` (its kinematics derive vx … ay, as :meth:`Predictor.predict`)."""
+    ``settings``: the run's ``ingest`` and window W at dt (:func:`~.observed.window_of`; its
+    kinematics derive vx … ay, as :meth:`Predictor.predict`)."""
     table = pd.DataFrame(frame)
     missing = [c for c in FRAME_COLUMNS if c not in table.columns]
     if missing:
@@ -103,15 +105,16 @@ def frame_pedestrians(
     order = np.lexsort((t, codes))  # by pedestrian (first appearance), then time
     bounds = np.searchsorted(codes[order], np.arange(len(names) + 1))
     out = []
+    window, dt = window_of(settings)
     for i, name in enumerate(names):  # one Observed per pedestrian
         rows = order[bounds[i] : bounds[i + 1]]
         who = f"pedestrian {name}"
-        if samples and len(rows) >= OBSERVED:
-            check_sample_times(t[rows], who)
+        if samples and len(rows) >= window:
+            check_sample_times(t[rows], who, settings)
             out.append(
                 FramePedestrian(from_samples(values[rows], name, where[i], settings=settings), True)
             )
-        elif not samples and _window_filled(t[rows]):
+        elif not samples and _window_filled(t[rows], window, dt):
             x, y = values[rows, 0], values[rows, 1]
             out.append(
                 FramePedestrian(from_raw(x, y, t[rows], name, where[i], settings=settings), True)
@@ -143,12 +146,12 @@ def _intersections(
     return out
 
 
-def _window_filled(t: np.ndarray) -> bool:
-    """Whether raw positions span an observed window: 50 samples on the dt grid, as
+def _window_filled(t: np.ndarray, window: int, dt: float) -> bool:
+    """Whether raw positions span an observed window: ``window`` samples on the dt grid, as
     :func:`~.observed.from_raw` counts them (it refuses fewer)."""
     if len(t) < 2 or not np.isfinite(t).all():
-        return len(t) >= OBSERVED  # from_raw names the bad value
-    return int(np.floor((t[-1] - t[0]) / DT + 1e-9)) + 1 >= OBSERVED
+        return len(t) >= window  # from_raw names the bad value
+    return samples_on_grid(t, dt) >= window
 
 
 def _short_past(

@@ -2,19 +2,24 @@
 
 Two inputs, each single or batched:
 
-* **samples**: the last 50 samples at 10 Hz (dt = 0.1001 s) with columns ``x y vx vy ax ay``
-  (a table, or an array (50, 6) / (B, 50, 6)); more rows are allowed, the last 50 are used;
+* **samples**: the last W samples at the run's dt with columns ``x y vx vy ax ay`` (a table, or
+  an array (W, 6) / (B, W, 6)); more rows are allowed, the last W are used;
 * **raw positions**: ``x``, ``y`` and timestamps ``t`` (s), at any rate: resampled onto the dt grid
   by the project's own ingest (:func:`ped_pipeline.trajectories.ingest_recordings`, the ``xy``
   route), as every recording of a run is.
 
+W and dt are the run's observed window (``chunking.chunk_length``) and sample period
+(:class:`QuerySettings`, which the predictor builds from its folder's parameters): 50 rows at
+10 Hz (dt = 0.1001 s) for SinD and for folders that record no window, 8 rows at 2.5 Hz (0.4 s) for
+an ``--env=ethucy`` run. Without settings, the functions below use 50 rows at 0.1001 s.
+
 Velocities and accelerations (``ingest.kinematics: causal``, the default): both routes derive them
 from the positions with the function the run's ingest used for every chunk
 (:func:`ped_pipeline.trajectories.kinematics.causal_features`, over every row given, then the last
-50 kept), so the query and the history agree; a samples request's own vx … ay are not used. With
-``dataset`` (a ``--env=paper`` run) the samples' columns are used as given. Given 50 +
+W kept), so the query and the history agree; a samples request's own vx … ay are not used. With
+``dataset`` (a ``--env=paper`` run) the samples' columns are used as given. Given W +
 ``causal_window`` − 1 rows or more, the features equal those of the same rows in a run's chunks;
-with exactly 50 the first rows use the start-of-track rule (docs/data.md, "Kinematics").
+with exactly W the first rows use the start-of-track rule (docs/data.md, "Kinematics").
 
 Track files (SinD ``Ped_smoothed_tracks.csv`` or ``xy``) go through the same ingest
 (:func:`read_track_file`). Every problem is a :class:`PredictInputError` naming the pedestrian,
@@ -35,12 +40,12 @@ import pandas as pd
 
 from ped_pipeline.errors import UserError
 from ped_pipeline.selection.instances import CHUNK_LENGTH
-from ped_pipeline.trajectories import DT, FEATURES, IngestSettings, ingest_recordings
+from ped_pipeline.trajectories import FEATURES, IngestSettings, ingest_recordings
 from ped_pipeline.trajectories.kinematics import causal_features
 
 logger = logging.getLogger(__name__)
 
-OBSERVED = CHUNK_LENGTH  # samples in an observed chunk (5 s at 10 Hz)
+OBSERVED = CHUNK_LENGTH  # samples in a SinD run's observed chunk (5 s at 10 Hz)
 RAW_COLUMNS = ("x", "y", "t")
 # The samples route's time column (if any) may step this much (relative) off dt.
 DT_TOLERANCE = 0.1
@@ -51,12 +56,52 @@ class PredictInputError(UserError, ValueError):
 
 
 @dataclass(frozen=True)
+class QuerySettings(IngestSettings):
+    """How a query is read: the run's ``ingest`` options (``dt`` its sample period) and its
+    observed window, ``observed_rows`` samples (the run's ``chunking.chunk_length``)."""
+
+    observed_rows: int = OBSERVED
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if isinstance(self.observed_rows, bool) or not (
+            isinstance(self.observed_rows, int) and self.observed_rows >= 2
+        ):
+            raise PredictInputError(
+                f"observed window {self.observed_rows!r} rows (chunking.chunk_length of the run's "
+                "parameters): expected an integer ≥ 2"
+            )
+
+    @classmethod
+    def of_run(cls, parameters: Mapping[str, Any], dt: float) -> QuerySettings:
+        """The query settings of a run from its predictor folder's ``parameters`` and sample
+        period ``dt`` (s): its ``ingest`` and ``chunking.chunk_length``. A folder that records no
+        ``ingest`` was made from the dataset's columns (``kinematics: dataset``); one that records
+        no ``chunking`` has the 50-row window every run had before it was recorded."""
+        ingest = parameters.get("ingest") or {"kinematics": "dataset"}
+        chunking = parameters.get("chunking") or {}
+        return cls(dt=dt, observed_rows=chunking.get("chunk_length", OBSERVED), **ingest)
+
+
+def window_of(settings: IngestSettings | None) -> tuple[int, float]:
+    """The observed window (rows, dt in s) a query is read with: the run's (``settings`` a
+    :class:`QuerySettings`), else 50 rows at ``settings.dt`` (a SinD run's window)."""
+    settings = settings or IngestSettings()
+    rows = settings.observed_rows if isinstance(settings, QuerySettings) else OBSERVED
+    return rows, float(settings.dt)
+
+
+def _rate(dt: float) -> str:
+    return f"{round(1 / dt, 1):g} Hz"  # SinD's 0.1001 s: 10 Hz
+
+
+@dataclass(frozen=True)
 class Observed:
     """One pedestrian's observed chunk.
 
     Attributes:
         pedestrian: the caller's id (echoed in every answer).
-        past: (50, 6) float: x y vx vy ax ay at dt, oldest first, in the input's coordinates.
+        past: (W, 6) float (W: the run's observed window, 50 for SinD): x y vx vy ax ay at dt, oldest first, in the input's coordinates.
         intersection: where it walks (None: the predictor infers it from the position).
     """
 
@@ -84,10 +129,12 @@ def _finite(values: np.ndarray, columns: Sequence[str], who: str) -> None:
         )
 
 
-def _enough(n: int, who: str) -> None:
-    if n < OBSERVED:
+def _enough(n: int, who: str, settings: IngestSettings | None) -> None:
+    rows, dt = window_of(settings)
+    if n < rows:
         raise PredictInputError(
-            f"{who}: need >= {OBSERVED} samples, got {n} (the last 5 s at 10 Hz)"
+            f"{who}: need >= {rows} samples, got {n} (the last {(rows - 1) * dt:.3g} s at "
+            f"{_rate(dt)}, the run's observed window)"
         )
 
 
@@ -121,11 +168,12 @@ def from_samples(
     *,
     settings: IngestSettings | None = None,
 ) -> Observed:
-    """An observed chunk from samples at dt (columns ``x y vx vy ax ay``; the last 50 rows used).
+    """An observed chunk from samples at dt (columns ``x y vx vy ax ay``; the last W rows used:
+    :func:`window_of`).
 
     A ``t`` column, if given, must increase by dt (±10 %): samples at another rate go through
     :func:`from_raw` instead. vx … ay: :func:`observed_features` (``settings``: the run's ingest
-    options; default the project's, causal).
+    options and window; default the project's, causal, 50 rows at 10 Hz).
     """
     who = f"pedestrian {pedestrian}"
     if isinstance(samples, np.ndarray):
@@ -141,28 +189,30 @@ def from_samples(
         if missing:
             raise PredictInputError(
                 f"{who}: missing columns {', '.join(missing)}; give {' '.join(FEATURES)} "
-                f"(samples at 10 Hz) or {' '.join(RAW_COLUMNS)} (raw positions)"
+                f"(samples at dt) or {' '.join(RAW_COLUMNS)} (raw positions)"
             )
         values = _numbers(table, FEATURES, who)
         t = _numbers(table, ("t",), who)[:, 0] if "t" in table.columns else None
-    _enough(len(values), who)
+    _enough(len(values), who, settings)
     _finite(values, FEATURES, who)
     if t is not None:
-        check_sample_times(t, who)
+        check_sample_times(t, who, settings)
+    rows, _ = window_of(settings)
     return Observed(
-        str(pedestrian), observed_features(values, settings)[-OBSERVED:].copy(), intersection
+        str(pedestrian), observed_features(values, settings)[-rows:].copy(), intersection
     )
 
 
-def check_sample_times(t: np.ndarray, who: str) -> None:
-    """The ``t`` of samples: finite, increasing, and the last 50 dt apart (±10 %)."""
+def check_sample_times(t: np.ndarray, who: str, settings: IngestSettings | None = None) -> None:
+    """The ``t`` of samples: finite, increasing, and the last W dt apart (±10 %)."""
+    rows, dt = window_of(settings)
     _finite(t[:, None], ("t",), who)
     _increasing(t, who)
-    step = float(np.median(np.diff(t[-OBSERVED:])))
-    if abs(step / DT - 1) > DT_TOLERANCE:
+    step = float(np.median(np.diff(t[-rows:])))
+    if abs(step / dt - 1) > DT_TOLERANCE:
         raise PredictInputError(
-            f"{who}: samples {step:.4g} s apart, expected dt={DT} s (10 Hz); give raw x, y, t "
-            "without vx vy ax ay to have them resampled"
+            f"{who}: samples {step:.4g} s apart, expected dt={dt:g} s ({_rate(dt)}); give raw "
+            "x, y, t without vx vy ax ay to have them resampled"
         )
 
 
@@ -199,12 +249,13 @@ def from_raw(
     raw = np.stack(columns, axis=1)
     _finite(raw, RAW_COLUMNS, who)
     _increasing(raw[:, 2], who)
-    span = float(raw[-1, 2] - raw[0, 2]) if len(raw) else 0.0
-    on_grid = int(math.floor(span / DT + 1e-9)) + 1 if len(raw) else 0
-    if on_grid < OBSERVED:
+    rows, dt = window_of(settings)
+    on_grid = samples_on_grid(raw[:, 2], dt)
+    if on_grid < rows:
+        span = float(raw[-1, 2] - raw[0, 2]) if len(raw) else 0.0
         raise PredictInputError(
-            f"{who}: need >= {OBSERVED} samples, got {on_grid} at 10 Hz ({len(raw)} raw samples "
-            f"over {span:.3g} s; {(OBSERVED - 1) * DT:.3g} s needed)"
+            f"{who}: need >= {rows} samples, got {on_grid} at {_rate(dt)} ({len(raw)} raw "
+            f"samples over {span:.3g} s; {(rows - 1) * dt:.3g} s needed)"
         )
     # The ingest's frames are integers: timestamps in microseconds, frame_rate 1e6 frames/s.
     ingest = replace(settings or IngestSettings(), raw_format="xy", frame_rate=1e6, strict=False)
@@ -213,7 +264,15 @@ def from_raw(
         f"{f},p,{x:.17g},{y:.17g}" for f, (x, y) in zip(frames, raw[:, :2], strict=True)
     )
     tracks = _ingest({who: text}, ingest)
-    return _last_chunks(tracks, who, intersection)[0]
+    return _last_chunks(tracks, who, intersection, settings=settings)[0]
+
+
+def samples_on_grid(t: np.ndarray, dt: float) -> int:
+    """How many samples on the dt grid timestamps ``t`` (s, increasing) span, as
+    :func:`from_raw`'s resampling makes them."""
+    if not len(t):
+        return 0
+    return int(math.floor(float(t[-1] - t[0]) / dt + 1e-9)) + 1
 
 
 def _ingest(texts: Mapping[str, str], settings: IngestSettings) -> pd.DataFrame:
@@ -234,10 +293,16 @@ def _ingest(texts: Mapping[str, str], settings: IngestSettings) -> pd.DataFrame:
 
 
 def _last_chunks(
-    tracks: pd.DataFrame, who: str, intersection: str | None, track_id: str | None = None
+    tracks: pd.DataFrame,
+    who: str,
+    intersection: str | None,
+    track_id: str | None = None,
+    *,
+    settings: IngestSettings | None = None,
 ) -> list[Observed]:
-    """The last 50 samples of every track of ``tracks`` (one ingest output) with enough of them;
-    a track split at a gap counts by its last part."""
+    """The last W samples (:func:`window_of`) of every track of ``tracks`` (one ingest output)
+    with enough of them; a track split at a gap counts by its last part."""
+    rows, dt = window_of(settings)
     ordered = tracks.sort_values(["track_id", "frame"], kind="stable")
     base = ordered["track_id"].str.replace(r"~\d+$", "", regex=True)
     last_part = ordered.groupby(base, sort=False)["t"].transform("max") == ordered.groupby(
@@ -247,29 +312,30 @@ def _last_chunks(
     out, short = [], {}
     for name, track in ordered.groupby("track_id", sort=False):
         pedestrian = str(name).rsplit("/", maxsplit=1)[-1] if track_id is None else str(track_id)
-        if len(track) < OBSERVED:
+        if len(track) < rows:
             short[pedestrian] = len(track)
             continue
-        values = track[list(FEATURES)].to_numpy(dtype=np.float64)[-OBSERVED:]
+        values = track[list(FEATURES)].to_numpy(dtype=np.float64)[-rows:]
         out.append(Observed(pedestrian, values, intersection))
     if not out:
         n = max(short.values()) if short else 0
         raise PredictInputError(
-            f"{who}: need >= {OBSERVED} samples, got {n}"
-            + (" (after resampling to 10 Hz)" if short else "")
+            f"{who}: need >= {rows} samples, got {n}"
+            + (f" (after resampling to {_rate(dt)})" if short else "")
         )
     if short:
         logger.warning(
             "%d track(s) with fewer than %d samples left out: %s",
             len(short),
-            OBSERVED,
+            rows,
             ", ".join(f"{k} ({v})" for k, v in list(short.items())[:10]),
         )
     return out
 
 
 def detect_format(header: str) -> str:
-    """``sind`` when the header names SinD's track_id and timestamp_ms columns, else ``xy``."""
+    """``sind`` when the header names SinD's track_id and timestamp_ms columns, else ``xy`` (an
+    ETH/UCY file, ``frame ped x y`` without header, looks like one: name it, ``ethucy``)."""
     names = {f.strip().strip('"') for f in header.split(",")}
     return "sind" if {"track_id", "timestamp_ms"} <= names else "xy"
 
@@ -281,10 +347,10 @@ def read_tracks(
     frame_rate: float = 10.0,
     settings: IngestSettings | None = None,
 ) -> pd.DataFrame:
-    """A SinD ``Ped_smoothed_tracks.csv`` or ``xy`` file through the project's ingest, as a run
-    reads a recording (``settings``: the run's ``ingest`` options, ``kinematics`` included; format
-    as given or detected from the header, frame rate as given): its tracks at dt (the columns of
-    ``tracks``)."""
+    """A SinD ``Ped_smoothed_tracks.csv``, ``xy`` or ETH/UCY file through the project's ingest, as
+    a run reads a recording (``settings``: the run's ``ingest`` options, ``kinematics`` and ``dt``
+    included; format as given or detected from the header, frame rate as given: ETH/UCY's is 25):
+    its tracks at dt (the columns of ``tracks``)."""
     file = Path(path)
     if not file.is_file():
         raise PredictInputError(f"{file}: no such file")
@@ -308,12 +374,13 @@ def read_track_file(
     intersection: str | None = None,
     settings: IngestSettings | None = None,
 ) -> list[Observed]:
-    """Every track of a SinD ``Ped_smoothed_tracks.csv`` or ``xy`` file with ≥ 50 samples, from
-    its last 50 (``track_id``: only that one, an error if it is too short or absent).
+    """Every track of a SinD ``Ped_smoothed_tracks.csv``, ``xy`` or ETH/UCY file with ≥ W samples,
+    from its last W (the run's window, :func:`window_of`: 50 for SinD; ``track_id``: only that
+    one, an error if it is too short or absent).
 
     The file goes through the project's ingest (docs/data.md) as a recording would (``settings``:
-    its ``ingest`` options, ``kinematics`` included; format and frame rate as given here); tracks
-    too short are logged with their counts.
+    its ``ingest`` options and window, ``kinematics`` included; format and frame rate as given
+    here); tracks too short are logged with their counts.
     """
     file = Path(path)
     tracks = read_tracks(file, raw_format=raw_format, frame_rate=frame_rate, settings=settings)
@@ -326,8 +393,10 @@ def read_track_file(
                 f"{file}: no track {track_id!r}; it has {len(known)} track(s), e.g. "
                 + ", ".join(known[:5])
             )
-        return _last_chunks(mine, f"{file}, track {track_id}", intersection, track_id)
-    return _last_chunks(tracks, str(file), intersection)
+        return _last_chunks(
+            mine, f"{file}, track {track_id}", intersection, track_id, settings=settings
+        )
+    return _last_chunks(tracks, str(file), intersection, settings=settings)
 
 
 def as_observed(
@@ -335,12 +404,13 @@ def as_observed(
 ) -> list[Observed]:
     """The predictor's inputs as a list of :class:`Observed`.
 
-    Accepts an :class:`Observed` or a list of them (used as they are); an array (50, 6) or
-    (B, 50, 6); a table of samples (columns ``x y vx vy ax ay``, optional ``t``) or of raw
+    Accepts an :class:`Observed` or a list of them (used as they are); an array (W, 6) or
+    (B, W, 6) (W: the run's observed window, 50 for SinD); a table of samples (columns ``x y vx vy ax ay``, optional ``t``) or of raw
     positions (``x y t``), with an optional ``pedestrian`` column (one pedestrian per value, rows in
     time order) and an optional ``intersection`` column; or a mapping of columns (the JSON
-    ``{"x": [...], ...}``). ``settings``: the run's ingest options (default the project's: causal
-    velocities and accelerations, derived as the run's chunks were; module docstring).
+    ``{"x": [...], ...}``). ``settings``: the run's ingest options and window (default the
+    project's: causal velocities and accelerations, derived as the run's chunks were, 50 rows at
+    10 Hz; module docstring).
     """
     if isinstance(data, Observed):
         return [data]
@@ -352,7 +422,7 @@ def as_observed(
             values = values[None]
         if values.ndim != 3:
             raise PredictInputError(
-                f"expected an array (50, 6) or (B, 50, 6) of {' '.join(FEATURES)}, "
+                f"expected an array (n, 6) or (B, n, 6) of {' '.join(FEATURES)}, "
                 f"got shape {values.shape}"
             )
         return [

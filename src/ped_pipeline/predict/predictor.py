@@ -47,10 +47,10 @@ from ped_pipeline.selection.methods import methods as method_table
 from ped_pipeline.selection.oracle import UNAVAILABLE, label_chunk_values
 from ped_pipeline.selection.regions import Regions
 from ped_pipeline.selection.settings import LABELING, PHYSICS, ReachabilityConfig
-from ped_pipeline.trajectories import FEATURES, IngestSettings
+from ped_pipeline.trajectories import FEATURES
 
 from .bundle import PredictorBundle, read_bundle
-from .observed import Observed, PredictInputError, as_observed
+from .observed import Observed, PredictInputError, QuerySettings, as_observed
 from .result import NO_CALIBRATION_TABLE, UNCALIBRATED, MethodPrediction, StepSet
 from .settings import PredictSettings
 
@@ -89,7 +89,8 @@ class Predictor:
         default_choice: the table the choice was made from (method, level, mean_area, …), or None.
         ingest: how the run derived its chunks' velocities and accelerations (``ingest``): the
             query's are derived alike; a folder that records none was made from the dataset's
-            columns (``kinematics: dataset``).
+            columns (``kinematics: dataset``). Also the query's observed window: the run's
+            ``chunking.chunk_length`` rows at its dt (a folder that records none: 50).
     """
 
     context: FoldContext
@@ -108,7 +109,7 @@ class Predictor:
     default_method: str = DEFAULT_METHOD
     default_recorded: bool = False
     default_choice: pd.DataFrame | None = None
-    ingest: IngestSettings = field(default_factory=IngestSettings)
+    ingest: QuerySettings = field(default_factory=QuerySettings)
     _lambda_cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __deepcopy__(self, memo: dict) -> Predictor:
@@ -176,10 +177,7 @@ class Predictor:
             default_method=DEFAULT_METHOD if choice is None else str(choice["method"]),
             default_recorded=choice is not None,
             default_choice=None if choice is None else pd.DataFrame(choice["table"]),
-            # folders written before ``ingest.kinematics`` existed hold the dataset's columns
-            ingest=IngestSettings(
-                dt=config.options.dt, **(params.get("ingest") or {"kinematics": "dataset"})
-            ),
+            ingest=QuerySettings.of_run(params, config.options.dt),
         )
 
     @classmethod
@@ -358,8 +356,8 @@ class Predictor:
 
         Args:
             frame: rows grouped by pedestrian, columns ``pedestrian``, ``t`` (s), ``x``, ``y``
-                (+ optional ``vx vy ax ay`` at 10 Hz, ``intersection``); each pedestrian is
-                predicted from its last observed window (50 samples).
+                (+ optional ``vx vy ax ay`` at the run's dt, ``intersection``); each pedestrian is
+                predicted from its last observed window (the run's, 50 samples for SinD).
             intersection, methods, level: as :meth:`predict`.
             deadline_ms: pedestrians not reached this long after the call began get the
                 calibrated physics box, flagged ``deadline`` (and counted in the log).

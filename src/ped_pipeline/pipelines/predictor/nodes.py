@@ -88,12 +88,14 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
     embed: dict,
     predict: dict,
     ingest: dict,
+    chunking: dict,
     intersections: dict | None,
     dt: float,
 ) -> PredictorBundle:
     """What inference needs from this run (``predict.bundle.assemble_bundle``), saved as the
     predictor folder, with the parameters it was made with (reachability's ``options.dt``: the
-    data's ``dt``) and the default method (:func:`choose_default`)."""
+    data's ``dt``; ``chunking``: the observed window a query must fill) and the default method
+    (:func:`choose_default`)."""
     parameters = {
         "reachability": with_dt(reachability, dt),
         "cluster": cluster,
@@ -101,6 +103,7 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
         "embed": embed,
         "predict": predict,
         "ingest": ingest,  # the query's features are derived as the chunks' were
+        "chunking": chunking,  # chunk_length: the query's observed window (rows at dt)
         "intersections": sorted(intersections or {}),
     }
     resources = method_resources

@@ -41,6 +41,7 @@ def create_pipeline(**kwargs) -> Pipeline:
                         "embed",
                         "predict",
                         "ingest",
+                        "chunking",
                         "intersections",
                         "dt",
                     )
