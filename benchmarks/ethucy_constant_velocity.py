@@ -2,7 +2,8 @@
 
     python benchmarks/ethucy_constant_velocity.py --raw-dir <folder with the eight .txt files>
 
-Reads the files with the project's reader (``raw_format: ethucy``, conf/ethucy's scenes), then
+Reads the files with the project's reader (``raw_format: ethucy``, conf/ethucy's scenes and
+ingest options; the forecast uses positions only, so the kinematics do not change it), then
 forecasts p₀ + v₀·t with v₀ = (p₀ − p₋₁) / dt over 12 steps after 8 observed rows, per scene:
 ``chunks``, the pipeline's instances (stationary tracks dropped, observed windows every 8 rows
 from a track's start: as ``displacement_errors`` of ``kedro run --env=ethucy``), and ``windows``,
@@ -96,7 +97,9 @@ def main() -> None:
     }
     tracks, _, _ = ingest_recordings(
         files,
-        IngestSettings(raw_format="ethucy", frame_rate=data["frame_rate"], dt=data["dt"]),
+        IngestSettings(
+            raw_format="ethucy", frame_rate=data["frame_rate"], dt=data["dt"], **data["ingest"]
+        ),
         intersections=data["intersections"],
         suffix=".txt",
     )

@@ -23,8 +23,8 @@ split:
   fractions: {train: 0.8, validation: 0.2, test: 0.0}
 
 ingest:
-  # The causal slope's rows (docs/ethucy.md, "Kinematics at 2.5 Hz"). Base's 7 rows are 0.7 s at
-  # SinD's 10 Hz but 2.8 s here (a velocity 1.2 s old). 3 rows at 0.4 s: the velocity lags 0.4 s
+  # The causal slope's rows (docs/ethucy.md, "Kinematics at 2.5 Hz"). Base's 7 rows span 0.6 s at
+  # SinD's 10 Hz but 2.4 s here (a velocity 1.2 s old). 3 rows at 0.4 s: the velocity lags 0.4 s
   # (base 0.3 s) with the same noise per metre of position noise (1.8 σ/s; base 1.9 σ/s).
   # Only this key is set: the env's parameters merge into base's key by key (settings.py: soft).
   causal_window: 3

@@ -127,3 +127,105 @@ def test_a_frame_counts_a_full_past_by_the_runs_window() -> None:
     # The same 8 rows are a short past for a SinD run's 50-row window.
     [sind] = frame_pedestrians(_walk(8, DT).assign(pedestrian="a"))
     assert not sind.complete
+
+
+# ----------------------------------------------------------------- an ETH/UCY run's predictor
+ETHUCY_FILES = (
+    "biwi_eth",
+    "biwi_hotel",
+    "students001",
+    "students003",
+    "crowds_zara01",
+    "crowds_zara02",
+    "crowds_zara03",
+    "uni_examples",
+)
+
+
+def ethucy_lines(file_index: int, pedestrians: int = 24, rows: int = 40) -> str:
+    """One synthetic file in ETH/UCY's raw format (``frame ped x y``, a row every 10 frames):
+    pedestrians walking at 0.6 or 1.4 m/s along one of four headings, turning slowly, with 2 cm
+    of position noise (seeded per file)."""
+    rng = np.random.default_rng(file_index)
+    lines = []
+    for ped in range(1, pedestrians + 1):
+        speed = (0.6, 1.4)[ped % 2]
+        heading = np.pi / 2 * (ped % 4) + 0.3 * rng.standard_normal()
+        turn = 0.02 * rng.standard_normal()  # rad per row
+        angle = heading + turn * np.arange(rows)
+        steps = speed * 0.4 * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+        xy = (
+            rng.uniform(0, 10, 2) + np.cumsum(steps, axis=0) + 0.02 * rng.standard_normal((rows, 2))
+        )
+        start = 10 * int(rng.integers(0, 200))
+        lines += [f"{start + 10 * row}\t{ped}.0\t{x:.4f}\t{y:.4f}" for row, (x, y) in enumerate(xy)]
+    return "\n".join(lines) + "\n"
+
+
+@pytest.fixture(scope="module")
+def ethucy_run(new_project, run_kedro, tmp_path_factory):
+    """``kedro run --env=ethucy`` (through the predictor, a tiny encoder, 1 epoch) on 8
+    synthetic files in a fresh project copy."""
+    from conftest import TINY_TRAIN
+
+    raw = tmp_path_factory.mktemp("ethucy_raw")
+    for n, name in enumerate(ETHUCY_FILES):
+        (raw / f"{name}.txt").write_text(ethucy_lines(n))
+    project = new_project("ethucy_predictor")
+    params = (
+        f"raw_dir={raw},{TINY_TRAIN},train.max_epochs=1,reachability.n_jobs=1,"
+        "calibration.resamples=20"
+    )
+    run_kedro(
+        project,
+        "run",
+        "--env=ethucy",
+        "--pipelines=data_processing,train,embed,cluster,reachability,predictor",
+        f"--params={params}",
+    )
+    return project / "data" / "ethucy" / "07_model_output" / "predictor", raw
+
+
+@pytest.mark.integration
+def test_an_ethucy_runs_predictor_answers_from_8_rows_at_0_4_s(ethucy_run, tmp_path) -> None:
+    import json
+    import subprocess
+    import sys
+
+    from ped_pipeline.predict import Predictor
+
+    folder, raw = ethucy_run
+    settings = json.loads((folder / "settings.json").read_text())["parameters"]
+    assert settings["chunking"]["chunk_length"] == 8
+    predictor = Predictor.from_folder(folder)
+    assert window_of(predictor.ingest) == (8, 0.4)
+    assert (predictor.ingest.causal_window, predictor.steps) == (3, 12)
+
+    walk = _walk(8).assign(pedestrian="w")
+    [answer] = predictor.predict(walk, intersection="zara1", methods="physics")
+    assert [s.step for s in answer.sets] == list(range(1, 13))
+    np.testing.assert_allclose([s.t for s in answer.sets], 0.4 * np.arange(1, 13))
+    # The box starts at p0 + v0·t: the walk's last position moved at its velocity.
+    np.testing.assert_allclose(
+        answer.sets[-1].zonotope.center,
+        walk[["x", "y"]].to_numpy()[-1] + 4.8 * VELOCITY,
+        atol=1e-6,
+    )
+    with pytest.raises(PredictInputError, match="need >= 8 samples, got 7"):
+        predictor.predict(_walk(7), intersection="zara1")
+
+    frame = pd.concat([walk, _walk(5).assign(pedestrian="s")])
+    answers = predictor.predict_frame(frame, intersection="zara1", methods="physics")
+    flags = {a.pedestrian: a.frame_flag for a in answers}
+    assert flags["w"] is None and flags["s"] is not None  # 5 rows: a short past
+
+    out = tmp_path / "sets.geojson"
+    done = subprocess.run(
+        [sys.executable, "-m", "ped_pipeline", "predict", "--model", str(folder),
+         "--tracks", str(raw / "crowds_zara01.txt"), "--format", "ethucy", "--frame-rate", "25",
+         "--track-id", "3", "--intersection", "zara1", "--method", "physics", "--out", str(out)],
+        capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    features = json.loads(out.read_text())["features"]
+    assert len(features) == 12 and {f["properties"]["pedestrian"] for f in features} == {"3"}

@@ -120,3 +120,28 @@ def test_leave_one_scene_out_on_synthetic_files():
     places = catalog.load("calibration_by_place")
     assert sorted(places["place"].unique()) == ["eth", "hotel", "univ", "zara1", "zara2"]
     assert set(places["step"]) == {12}
+
+
+# What conf/ethucy's reachability section sets (the protocol); everything else is base's.
+ETHUCY_REACHABILITY_KEYS = ("intersections", "cv_folds", "cv_by", "steps", "v0", "v0_rows")
+
+
+def test_the_environment_changes_only_the_causal_window_of_the_ingest():
+    """conf/ethucy sets ``ingest.causal_window`` alone; every other ingest key is base's (the
+    environment's parameters merge into base's key by key), and the SinD-chosen settings of
+    conf/base reach the run unchanged."""
+    import yaml
+    from conftest import PROJECT_ROOT
+
+    base = yaml.safe_load((PROJECT_ROOT / "conf/base/parameters_data_processing.yml").read_text())
+    assert PARAMS["ingest"] == {**base["ingest"], "causal_window": 3}
+    assert base["ingest"]["causal_window"] == 7  # SinD's, at 10 Hz
+    base_params = project_parameters("base", {})
+    for section in ("evaluation", "cluster", "calibration", "predict", "train", "embed"):
+        assert PARAMS[section] == base_params[section], section
+    reachability = {
+        k: v for k, v in PARAMS["reachability"].items() if k not in ETHUCY_REACHABILITY_KEYS
+    }
+    assert reachability == {
+        k: v for k, v in base_params["reachability"].items() if k not in ETHUCY_REACHABILITY_KEYS
+    }

@@ -177,7 +177,8 @@ def assemble_bundle(  # noqa: PLR0913 (one argument per product of the run)
     from ped_pipeline.selection.settings import ReachabilityConfig
 
     config = ReachabilityConfig.from_params(parameters["reachability"])
-    single = replace(config.selection, cv_folds=None, intersections=None)
+    # One fold, no cross-validation: a leave-one-place-out run (cv_by: intersection) too.
+    single = replace(config.selection, cv_folds=None, cv_by="track", intersections=None)
     _, plan = plan_folds(instances.iloc[:0], track_split, single)
     history_tracks, calibration_tracks = plan[0]
     history = chunks[chunks["track_id"].isin(history_tracks)]

@@ -21,7 +21,7 @@ W kept), so the query and the history agree; a samples request's own vx … ay a
 ``causal_window`` − 1 rows or more, the features equal those of the same rows in a run's chunks;
 with exactly W the first rows use the start-of-track rule (docs/data.md, "Kinematics").
 
-Track files (SinD ``Ped_smoothed_tracks.csv`` or ``xy``) go through the same ingest
+Track files (SinD ``Ped_smoothed_tracks.csv``, ``xy`` or ETH/UCY) go through the same ingest
 (:func:`read_track_file`). Every problem is a :class:`PredictInputError` naming the pedestrian,
 the column or row and what to do; the batch it belongs to is refused as a whole.
 """
@@ -101,7 +101,8 @@ class Observed:
 
     Attributes:
         pedestrian: the caller's id (echoed in every answer).
-        past: (W, 6) float (W: the run's observed window, 50 for SinD): x y vx vy ax ay at dt, oldest first, in the input's coordinates.
+        past: (W, 6) float (W: the run's observed window, 50 for SinD): x y vx vy ax ay at dt,
+            oldest first, in the input's coordinates.
         intersection: where it walks (None: the predictor infers it from the position).
     """
 
