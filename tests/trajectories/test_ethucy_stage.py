@@ -6,6 +6,7 @@ minutes on a shared machine, so it is not part of the tests (docs/ethucy.md give
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from conftest import project_parameters
 from kedro.io import DataCatalog, MemoryDataset
 from kedro.runner import SequentialRunner
@@ -145,3 +146,63 @@ def test_the_environment_changes_only_the_causal_window_of_the_ingest():
     assert reachability == {
         k: v for k, v in base_params["reachability"].items() if k not in ETHUCY_REACHABILITY_KEYS
     }
+
+
+def test_a_leave_one_scene_out_run_builds_a_predictor_of_8_rows_at_0_4_s():
+    """The predictor folder of this environment (``cv_by: intersection``) is one fold by track
+    over the train + validation tracks, and its predictor reads 8 rows 0.4 s apart, as recorded
+    in its parameters (``chunking``, reachability's ``options.dt``)."""
+    from ped_pipeline.predict import PredictInputError
+    from ped_pipeline.predict.bundle import assemble_bundle
+    from ped_pipeline.predict.predictor import Predictor
+    from ped_pipeline.selection.instances import build_instances
+    from ped_pipeline.selection.settings import with_dt
+
+    params = PARAMS
+    ingest = IngestSettings.from_params(
+        raw_format=params["raw_format"],
+        frame_rate=params["frame_rate"],
+        dt=params["dt"],
+        strict=params["strict"],
+        ingest=params["ingest"],
+    )
+    tracks, _, _ = ingest_recordings(
+        {name: (lambda t=text: t) for name, text in _files().items()},
+        ingest,
+        intersections=params["intersections"],
+        suffix=".txt",
+    )
+    chunks, _ = chunk_tracks(tracks, 8, 2)
+    split = split_tracks(tracks, params["split"]["fractions"], params["split"]["seed"])
+    labels = chunks[["chunk_id"]].drop_duplicates().assign(label="unlabeled")
+    reachability = params["reachability"] | {"methods": [], "n_jobs": 1, "progress": False}
+    bundle = assemble_bundle(
+        chunks=chunks,
+        track_split=split,
+        chunk_labels=labels,
+        instances=build_instances(tracks, None, chunk_length=8, horizon=12),
+        regions={},
+        parameters={
+            "reachability": with_dt(reachability, params["dt"]),
+            "cluster": params["cluster"],
+            "evaluation": params["evaluation"],
+            "ingest": params["ingest"],
+            "chunking": params["chunking"],
+            "intersections": sorted(params["intersections"]),
+        },
+    )
+    # History: every train + validation track (the split has no test tracks), all scenes.
+    history = set(split.loc[split["split"].isin(["train", "validation"]), "track_id"])
+    assert set(bundle.history_chunks["track_id"]) == history
+    predictor = Predictor.from_bundle(bundle)
+    assert (predictor.ingest.observed_rows, predictor.ingest.dt, predictor.steps) == (8, 0.4, 12)
+    t = np.arange(9) * 0.4
+    walk = {"x": 1.0 + 0.9 * t, "y": 2.0 - 0.3 * t, "t": t}
+    [answer] = predictor.predict(walk, intersection="zara1", methods="physics")
+    assert len(answer.sets) == 12
+    # The box's centre at 4.8 s: p0 (t = 3.2 s) + v0 · 4.8 s, i.e. the walk at t = 8 s.
+    np.testing.assert_allclose(
+        answer.sets[-1].zonotope.center, [1.0 + 0.9 * 8.0, 2.0 - 0.3 * 8.0], atol=1e-6
+    )
+    with pytest.raises(PredictInputError, match="need >= 8 samples, got 7"):
+        predictor.predict({k: v[:7] for k, v in walk.items()}, intersection="zara1")
