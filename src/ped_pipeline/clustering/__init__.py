@@ -21,6 +21,7 @@ from ped_pipeline.clustering.index import (
     compare_with_exact,
     exact_neighbours,
     leave_one_out_distances,
+    nearest_member_distances,
     threshold_from_rule,
 )
 from ped_pipeline.clustering.report import (
@@ -63,6 +64,7 @@ __all__ = [
     "cluster_summary",
     "compare_with_exact",
     "exact_neighbours",
+    "nearest_member_distances",
     "fit_hdbscan",
     "fit_history",
     "ground_truth_report",

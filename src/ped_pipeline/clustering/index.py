@@ -245,11 +245,7 @@ def exact_neighbours(
     squared = (items**2).sum(axis=1)
     for start in range(0, len(queries), rows):
         block = queries[start : start + rows]
-        if metric == "manhattan":
-            dist = np.abs(block[:, None, :] - items[None, :, :]).sum(axis=2)
-        else:
-            dist = (block**2).sum(axis=1)[:, None] + squared[None, :] - 2.0 * block @ items.T
-            np.sqrt(np.maximum(dist, 0.0, out=dist), out=dist)
+        dist = _distances(block, items, squared, metric)
         if exclude is not None:
             own = np.asarray(exclude[start : start + rows])
             hit = np.flatnonzero(own >= 0)
@@ -265,6 +261,43 @@ def exact_neighbours(
         out_dist[start : start + len(block), :kk] = np.take_along_axis(part_dist, order, axis=1)
     out_items[~np.isfinite(out_dist)] = -1
     return out_items, out_dist
+
+
+def _distances(
+    queries: np.ndarray, items: np.ndarray, squared: np.ndarray, metric: str
+) -> np.ndarray:
+    """(M, N) distances of queries to items (angular: both already unit vectors; ``squared``:
+    the items' squared norms)."""
+    if metric == "manhattan":
+        return np.abs(queries[:, None, :] - items[None, :, :]).sum(axis=2)
+    dist = (queries**2).sum(axis=1)[:, None] + squared[None, :] - 2.0 * queries @ items.T
+    return np.sqrt(np.maximum(dist, 0.0, out=dist), out=dist)
+
+
+def nearest_member_distances(
+    query: np.ndarray, items: np.ndarray, clusters: np.ndarray, metric: str = "euclidean"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each cluster's distance to a query (d,): that of its nearest member among ``items`` (N, d)
+    labelled ``clusters`` (N,), as :func:`exact_neighbours` measures it. The clusters (with a
+    finite distance) and their distances, nearest first (ties: the lower cluster id first)."""
+    if metric not in METRICS:
+        raise ValueError(f"metric {metric!r}: expected one of {METRICS}")
+    q = np.asarray(query, dtype=np.float64).reshape(1, -1)
+    items = np.asarray(items, dtype=np.float64).reshape(-1, q.shape[1])
+    if len(items) == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
+    if metric == "angular":
+        q, items = _unit(q), _unit(items)
+    dist = _distances(q, items, (items**2).sum(axis=1), metric)[0]
+    labels = np.asarray(clusters, dtype=np.int64)
+    by_cluster = np.argsort(labels, kind="stable")
+    ordered = labels[by_cluster]
+    starts = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]])
+    best = np.minimum.reduceat(dist[by_cluster], starts)
+    ids = ordered[starts]
+    finite = np.isfinite(best)
+    order = np.argsort(best[finite], kind="stable")
+    return ids[finite][order], best[finite][order]
 
 
 def leave_one_out_distances(

@@ -48,7 +48,9 @@ def _batches(
     # cost for the predictor's one chunk
     moved = next(model.parameters()).device != target
     with torch_settings(num_threads, True, target), torch.no_grad():
-        model = (model.to(target) if moved else model).eval()
+        model = model.to(target) if moved else model
+        if model.training:  # eval() walks every module: a per-request cost once it is set
+            model.eval()
         for start in range(0, n, batch_size):
             tensors = [
                 torch.from_numpy(np.array(a[start : start + batch_size])).to(target)  # a copy

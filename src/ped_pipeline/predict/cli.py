@@ -184,8 +184,10 @@ def predict_command(  # noqa: PLR0913, PLR0917 (one argument per option)
         )
         write_geojson(predictions, out)
         if json_out is not None:
+            from .result import answers_as_dicts
+
             json_out.parent.mkdir(parents=True, exist_ok=True)
-            json_out.write_text(json.dumps([p.to_dict() for p in predictions]))
+            json_out.write_text(json.dumps(answers_as_dicts(predictions)))
         if plot is not None:
             from .plot import prediction_figure
 

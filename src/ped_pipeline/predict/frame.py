@@ -43,7 +43,6 @@ from .observed import (
     _increasing,
     check_sample_times,
     from_raw,
-    from_samples,
     observed_features,
 )
 from .predictor import Calibration, Predictor
@@ -80,7 +79,7 @@ def frame_pedestrians(
     by :func:`~.observed.from_raw`). Every problem but a short past is a
     :class:`PredictInputError` naming the pedestrian. The table is read into arrays once;
     ``settings``: the run's ``ingest`` (its kinematics derive vx … ay, as :meth:`Predictor.predict`)."""
-    table = pd.DataFrame(frame)
+    table = frame if isinstance(frame, pd.DataFrame) else pd.DataFrame(frame)
     missing = [c for c in FRAME_COLUMNS if c not in table.columns]
     if missing:
         raise PredictInputError(
@@ -91,26 +90,33 @@ def frame_pedestrians(
         return []
     samples = all(c in table.columns for c in FEATURES)
     columns = FEATURES if samples else RAW_COLUMNS
-    try:
-        values = table[list(columns)].to_numpy(dtype=np.float64)
+    try:  # column by column: a frame is small, and selecting a sub-table costs more than this
+        values = np.column_stack([table[c].to_numpy(dtype=np.float64) for c in columns])
         t = table["t"].to_numpy(dtype=np.float64)
     except (TypeError, ValueError) as error:
         raise PredictInputError(
             f"frame: columns {', '.join(columns)}, t must be numbers ({error})"
         ) from error
-    codes, names = pd.factorize(table["pedestrian"].astype(str), sort=False)
+    codes, distinct = _codes(table["pedestrian"].to_numpy().astype(str))
+    names = distinct.tolist()
     where = _intersections(table, codes, names, intersection)
     order = np.lexsort((t, codes))  # by pedestrian (first appearance), then time
     bounds = np.searchsorted(codes[order], np.arange(len(names) + 1))
+    lengths = np.diff(bounds)
+    windows = samples & (lengths >= OBSERVED)
+    if windows.any():  # every full window's vx … ay in one call, each track from its row 0
+        features = observed_features(
+            values[order], settings, np.arange(len(order)) - np.repeat(bounds[:-1], lengths)
+        )
     out = []
     for i, name in enumerate(names):  # one Observed per pedestrian
         rows = order[bounds[i] : bounds[i + 1]]
         who = f"pedestrian {name}"
-        if samples and len(rows) >= OBSERVED:
+        if windows[i]:
+            _finite(values[rows], FEATURES, who)
             check_sample_times(t[rows], who)
-            out.append(
-                FramePedestrian(from_samples(values[rows], name, where[i], settings=settings), True)
-            )
+            past = features[bounds[i + 1] - OBSERVED : bounds[i + 1]].copy()
+            out.append(FramePedestrian(Observed(name, past, where[i]), True))
         elif not samples and _window_filled(t[rows]):
             x, y = values[rows, 0], values[rows, 1]
             out.append(
@@ -122,14 +128,28 @@ def frame_pedestrians(
     return out
 
 
+def _codes(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``pd.factorize`` of a small array in numpy (a fixed cost that matters for a frame of one
+    pedestrian): each value's code and the distinct values, in the order they first appear."""
+    distinct, first, inverse = np.unique(values, return_index=True, return_inverse=True)
+    appearance = np.argsort(first)  # distinct values in the order they first appear
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[appearance] = np.arange(len(first))
+    return rank[inverse.ravel()], distinct[appearance]
+
+
 def _intersections(
-    table: pd.DataFrame, codes: np.ndarray, names: pd.Index, default: str | None
+    table: pd.DataFrame, codes: np.ndarray, names: list[str], default: str | None
 ) -> list[str | None]:
     """Each pedestrian's intersection (its one non-null value of the column, else ``default``)."""
     if "intersection" not in table.columns:
         return [default] * len(names)
-    found, places = pd.factorize(table["intersection"].astype(object))  # −1: missing
-    known = found >= 0
+    column = table["intersection"].to_numpy(dtype=object)
+    known = ~pd.isna(column)
+    found = np.full(len(column), -1, dtype=np.int64)
+    places = np.zeros(0, dtype=object)
+    if known.any():
+        found[known], places = _codes(column[known].astype(str))
     pairs = np.unique(codes[known] * (len(places) + 1) + found[known])
     pedestrian, place = pairs // (len(places) + 1), pairs % (len(places) + 1)
     several = np.flatnonzero(np.bincount(pedestrian, minlength=len(names)) > 1)

@@ -101,16 +101,19 @@ def _increasing(t: np.ndarray, who: str) -> None:
         )
 
 
-def observed_features(values: np.ndarray, settings: IngestSettings | None = None) -> np.ndarray:
+def observed_features(
+    values: np.ndarray, settings: IngestSettings | None = None, row: np.ndarray | None = None
+) -> np.ndarray:
     """Samples (n, 6) ``x y vx vy ax ay`` at dt, oldest first, with vx … ay as the run's ingest
-    derives them: causally from x, y over all n rows (``kinematics: causal``), or as given."""
+    derives them: causally from x, y over all n rows (``kinematics: causal``), or as given.
+    ``row`` (n,): each sample's row in its pedestrian's track, to derive many tracks (their rows
+    consecutive) in one call (a frame); default one track."""
     settings = settings or IngestSettings()
     if settings.kinematics != "causal":
         return values
     positions = values[:, :2]
-    derived = causal_features(
-        positions, np.arange(len(values)), settings.dt, settings.causal_window
-    )
+    rows = np.arange(len(values)) if row is None else row
+    derived = causal_features(positions, rows, settings.dt, settings.causal_window)
     return np.hstack([positions, derived])
 
 

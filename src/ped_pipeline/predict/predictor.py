@@ -583,7 +583,7 @@ def _scaled(zonotope: Zonotope, lambdas: np.ndarray | None, k: int) -> Zonotope:
     """R_k scaled by λ_k about its centre (∞: the whole plane, reported as such by the caller)."""
     if lambdas is None:
         return zonotope
-    return Zonotope(zonotope.center, lambdas[k - 1] * zonotope.generators)
+    return Zonotope._trusted(zonotope.center, lambdas[k - 1] * zonotope.generators)
 
 
 def _distance_to_box(point: np.ndarray, box: np.ndarray) -> float:

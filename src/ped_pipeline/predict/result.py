@@ -4,12 +4,14 @@ they were chosen (docs/predict.md, "JSON answer")."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ped_pipeline.reachability import Zonotope
+from ped_pipeline.reachability.zonotope import area_2d, stack_2d, vertices_2d
 
 UNCALIBRATED = "uncalibrated"  # raw sets, asked for (``level="none"``)
 # Raw sets because the run has no λ table (its calibration found no validation or test instances).
@@ -32,16 +34,6 @@ class StepSet:
     @property
     def area(self) -> float:
         return self.zonotope.area()
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "step": self.step,
-            "t": self.t,
-            "center": self.zonotope.center.tolist(),
-            "generators": self.zonotope.generators.tolist(),
-            "vertices": self.vertices.tolist(),
-            "area": self.area,
-        }
 
 
 @dataclass(frozen=True)
@@ -88,7 +80,11 @@ class MethodPrediction:
     new_intersection: bool = False
     frame_flag: str | None = None
 
-    def to_dict(self, with_sets: bool = True) -> dict[str, Any]:
+    def to_dict(self, with_sets: bool = True, vertices: bool = True) -> dict[str, Any]:
+        """The JSON answer (docs/predict.md, "JSON answer"); ``vertices=False``: each set by its
+        centre and generators only (the compact answer)."""
+        if with_sets:
+            return answers_as_dicts([self], vertices)[0]
         out = {
             "pedestrian": self.pedestrian,
             "intersection": self.intersection,
@@ -108,6 +104,35 @@ class MethodPrediction:
         }
         if self.frame_flag is not None:  # answers without a flag keep their format
             out["frame_flag"] = self.frame_flag
-        if with_sets:
-            out["sets"] = [s.to_dict() for s in self.sets]
         return out
+
+
+def answers_as_dicts(
+    answers: Sequence[MethodPrediction], vertices: bool = True
+) -> list[dict[str, Any]]:
+    """:meth:`MethodPrediction.to_dict` of many answers, the areas and vertices of all their sets
+    in one batched call each (a frame's answers: ~1,500 sets). Each set: ``step``, ``t``,
+    ``center``, ``generators``, ``vertices`` (unless ``vertices=False``) and its exact ``area``."""
+    zonotopes = [s.zonotope for a in answers for s in a.sets]
+    centers, generators = stack_2d(zonotopes)
+    areas = area_2d(generators).tolist()
+    outlines = vertices_2d(centers, generators) if vertices and zonotopes else None
+    out, at = [], 0
+    for answer in answers:
+        entry = answer.to_dict(with_sets=False)
+        sets = []
+        for s in answer.sets:
+            step = {
+                "step": s.step,
+                "t": s.t,
+                "center": s.zonotope.center.tolist(),
+                "generators": s.zonotope.generators.tolist(),
+            }
+            if outlines is not None:
+                step["vertices"] = outlines[at].tolist()
+            step["area"] = areas[at]
+            sets.append(step)
+            at += 1
+        entry["sets"] = sets
+        out.append(entry)
+    return out

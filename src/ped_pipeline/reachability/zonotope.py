@@ -212,14 +212,8 @@ class Zonotope:
         zonotope with p distinct generator directions has 2p vertices; a segment has 2, a point 1.
         """
         self._require_2d("vertices")
-        g = _sorted_directions_2d(self.generators)
-        if g.shape[1] == 0:
-            return self.center[None, :].copy()
-        if g.shape[1] == 1:
-            return np.stack([self.center - g[:, 0], self.center + g[:, 0]])
-        steps = np.hstack([2.0 * g, -2.0 * g])[:, :-1]
-        start = self.center - g.sum(axis=1)
-        return np.vstack([start, start + np.cumsum(steps, axis=1).T])
+        [v] = vertices_2d(self.center[None], self.generators[None])
+        return v
 
     def area(self) -> float:
         """Exact area of a 2-D zonotope: 4·Σ_{i<j} |det[g_i g_j]| (docs/method.md §4; see :func:`area_2d`).
@@ -424,22 +418,79 @@ def _folded_sorted_2d(generators: FloatArray) -> FloatArray:
 
 def _sorted_directions_2d(generators: FloatArray) -> FloatArray:
     """Non-zero 2-D generators, folded to [0, π), sorted by angle, parallel ones summed: (2, p)."""
-    g = generators[:, np.any(generators != 0.0, axis=0)]
-    if g.shape[1] < 2:
-        return _fold_2d(g)
-    g = _folded_sorted_2d(g)
-    norms = np.linalg.norm(g, axis=0)
-    cross = g[0, :-1] * g[1, 1:] - g[1, :-1] * g[0, 1:]
-    new_direction = np.abs(cross) > _PARALLEL_RTOL * norms[:-1] * norms[1:]
-    starts = np.flatnonzero(np.concatenate([[True], new_direction]))
-    g = np.add.reduceat(g, starts, axis=1)
-    # Angles just below π and at 0 are parallel too (antiparallel after folding): merge them.
-    if g.shape[1] >= 2:
-        first, last = g[:, 0], g[:, -1]
-        cross = first[0] * last[1] - first[1] * last[0]
-        if abs(cross) <= _PARALLEL_RTOL * np.linalg.norm(first) * np.linalg.norm(last):
-            g = np.hstack([(first - last)[:, None], g[:, 1:-1]])
-    return g
+    merged, counts = sorted_directions_batch(generators[None])
+    return merged[0, :, : counts[0]]
+
+
+def sorted_directions_batch(generators: FloatArray) -> tuple[FloatArray, NDArray[np.int64]]:
+    """:func:`_sorted_directions_2d` of B sets at once, generators (B, 2, q) (zero columns are
+    padding): the merged directions (B, 2, p_max), each set's first ``counts`` (B,) columns,
+    zero columns after.
+
+    Zero generators are sorted last and never start a direction; a non-zero one starts a new
+    direction unless it is parallel to the one before it (|det| ≤ 1e-12 of the norms' product);
+    a direction's generators are summed left to right. A set whose first and last directions
+    are parallel (angles at 0 and just below π: antiparallel before folding) gets them merged
+    into the first (first − last)."""
+    g = np.asarray(generators, dtype=np.float64)
+    n_sets, q = g.shape[0], g.shape[2]
+    if q == 0:
+        return np.zeros((n_sets, 2, 1)), np.zeros(n_sets, dtype=np.int64)
+    real = (g != 0.0).any(axis=1)  # (B, q)
+    gx, gy = g[:, 0], g[:, 1]
+    sign = np.where((gy < 0) | ((gy == 0) & (gx < 0)), -1.0, 1.0)
+    gx, gy = gx * sign, gy * sign
+    key = np.where(real, np.arctan2(gy, gx), np.inf)  # zeros last
+    order = np.argsort(key, axis=-1, kind="stable")
+    gx, gy = np.take_along_axis(gx, order, -1), np.take_along_axis(gy, order, -1)
+    real = np.take_along_axis(real, order, -1)
+    norms = np.sqrt(gx * gx + gy * gy)
+    cross = gx[:, :-1] * gy[:, 1:] - gy[:, :-1] * gx[:, 1:]
+    new = np.abs(cross) > _PARALLEL_RTOL * norms[:, :-1] * norms[:, 1:]
+    starts = np.concatenate([np.ones((n_sets, 1), dtype=bool), new & real[:, 1:]], axis=1)
+    starts &= real
+    group = np.cumsum(starts, axis=1) - 1  # each column's direction (zeros: the last one)
+    counts = starts.sum(axis=1)
+    width = max(int(counts.max(initial=0)), 1)
+    merged = np.zeros((n_sets, 2, width))
+    rows = np.repeat(np.arange(n_sets), q)
+    at = np.maximum(group, 0).ravel()
+    np.add.at(merged[:, 0], (rows, at), gx.ravel())  # left to right, as reduceat sums
+    np.add.at(merged[:, 1], (rows, at), gy.ravel())
+    # Directions at angle 0 and just below π are parallel too: the last merged into the first.
+    last = np.maximum(counts - 1, 0)
+    b = np.arange(n_sets)
+    first_g, last_g = merged[:, :, 0], merged[b, :, last]
+    cross = first_g[:, 0] * last_g[:, 1] - first_g[:, 1] * last_g[:, 0]
+    scale = np.linalg.norm(first_g, axis=1) * np.linalg.norm(last_g, axis=1)
+    wrap = (counts >= 2) & (np.abs(cross) <= _PARALLEL_RTOL * scale)
+    if wrap.any():
+        merged[wrap, :, 0] = first_g[wrap] - last_g[wrap]
+        merged[wrap, :, last[wrap]] = 0.0
+        counts = counts - wrap
+    return merged, counts
+
+
+def vertices_2d(centers: ArrayLike, generators: ArrayLike) -> list[FloatArray]:
+    """Exact vertices of B 2-D zonotopes ⟨c_b, G_b⟩ (centres (B, 2), generators (B, 2, q),
+    zero columns as padding) in one pass: :meth:`Zonotope.vertices` of each, counter-clockwise,
+    (p_b, 2) each (2 per direction; a segment 2, a point 1).
+
+    The boundary is walked from the lowest vertex c − Σg by +2g in angle order, then −2g; the
+    steps of all sets are one padded cumulative sum (zero steps add nothing)."""
+    c = np.asarray(centers, dtype=np.float64)
+    g, counts = sorted_directions_batch(np.asarray(generators, dtype=np.float64))
+    width = g.shape[2]
+    start = c - g.sum(axis=2)  # (B, 2)
+    walk = np.cumsum(np.concatenate([2.0 * g, -2.0 * g], axis=2), axis=2)  # (B, 2, 2·width)
+    points = np.concatenate([start[:, None, :], start[:, None, :] + walk.transpose(0, 2, 1)], 1)
+    # vertex j ≤ p: after j up-steps; vertex p + i: after the p up-steps and i down-steps
+    j = np.arange(2 * width)[None, :]
+    p = counts[:, None]
+    index = np.minimum(np.where(j <= p, j, width + j - p), 2 * width)
+    ordered = np.take_along_axis(points, index[:, :, None], 1)  # (B, 2·width, 2)
+    sizes = np.maximum(2 * counts, 1)
+    return [ordered[b, : sizes[b]] for b in range(len(c))]
 
 
 class SortedSupport2D:

@@ -42,8 +42,8 @@ from ped_pipeline.clustering import (
     ClusterIndex,
     ClusterSettings,
     Standardiser,
-    exact_neighbours,
     fit_cluster_space,
+    nearest_member_distances,
     raw_vectors,
     space_vectors,
 )
@@ -431,18 +431,13 @@ def nearest_clusters(fitted: FittedSpace, vector: np.ndarray, n_clusters: int) -
     chosen = [int(assignment.cluster[0])]
     if n_clusters == 1:
         return chosen
-    items, dist = exact_neighbours(vector[None, :], fitted.item_vectors, len(index), index.metric)
-    items, dist = items[0], dist[0]
-    ok = items >= 0
-    clusters = np.asarray(index.clusters)[items[ok]]
-    dist = dist[ok]
-    _, first = np.unique(clusters, return_index=True)  # nearest member of each cluster
-    order = first[np.argsort(dist[first], kind="stable")]
-    for at in order:
-        c = int(clusters[at])
+    clusters, dist = nearest_member_distances(
+        vector, fitted.item_vectors, np.asarray(index.clusters), index.metric
+    )
+    for c, d in zip(clusters.tolist(), dist.tolist(), strict=True):
         if len(chosen) >= n_clusters:
             break
-        if c in chosen or (index.threshold is not None and dist[at] > index.threshold):
+        if c in chosen or (index.threshold is not None and d > index.threshold):
             continue
         chosen.append(c)
     return chosen

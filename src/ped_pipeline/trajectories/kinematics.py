@@ -22,6 +22,8 @@ One function serves every caller (:func:`causal_features`): the ingest of every 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pandas as pd
 
@@ -31,14 +33,17 @@ KINEMATICS = ("causal", "dataset")
 KINEMATIC_COLUMNS = ("vx", "vy", "ax", "ay")
 
 
+@functools.lru_cache(maxsize=16)  # a few (window, dt) per process; every query reuses them
 def slope_weights(window: int, dt: float) -> np.ndarray:
-    """(window + 1, window): row n holds the weights, on lags 0 … window − 1 (lag 0 = the newest
-    sample), of the least-squares slope through the newest n samples; rows 0 and 1 are zero."""
+    """(window + 1, window), read-only: row n holds the weights, on lags 0 … window − 1 (lag 0 =
+    the newest sample), of the least-squares slope through the newest n samples; rows 0 and 1
+    are zero."""
     weights = np.zeros((window + 1, window))
     for n in range(2, window + 1):
         time = -np.arange(n) * dt  # lag j is j·dt in the past
         centred = time - time.mean()
         weights[n, :n] = centred / (centred @ centred)
+    weights.flags.writeable = False
     return weights
 
 

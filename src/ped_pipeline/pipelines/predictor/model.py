@@ -15,12 +15,12 @@ from mlflow.types.schema import AnyType
 
 from ped_pipeline.predict.predictor import MODEL_NAME
 
-from .pipeline import INPUT_NAME, inference_pipeline
+from .pipeline import INPUT_NAME, OUTPUT_NAME, PREDICTOR, inference_pipeline
 
 # What a caller sends: x, y always; vx … ay for samples at 10 Hz, or t for raw positions; the
 # pedestrian id and intersection per row; method and level once per request; frame (true) or
 # deadline_ms once per request: the rows are a frame, every pedestrian from its last window
-# (docs/predict.md, "Frames").
+# (docs/predict.md, "Frames"); answer (full | compact) once per request.
 SIGNATURE = ModelSignature(
     inputs=Schema(
         [
@@ -33,6 +33,7 @@ SIGNATURE = ModelSignature(
             ColSpec(AnyType(), "level", required=False),  # a number, or "none": raw sets
             ColSpec("boolean", "frame", required=False),
             ColSpec("double", "deadline_ms", required=False),
+            ColSpec("string", "answer", required=False),  # full | compact (no vertices)
         ]
     )
 )
@@ -49,7 +50,10 @@ def predictor_model(training: Pipeline) -> PipelineML:
         training=training,
         inference=inference_pipeline(),
         input_name=INPUT_NAME,
-        kpm_kwargs={"copy_mode": "assign"},
+        # every dataset of the inference run passed by reference, its output too (kedro-mlflow's
+        # string form leaves the output to Kedro's default, a deep copy of the whole answer on
+        # save and on load: ~0.5 s for a frame of 32)
+        kpm_kwargs={"copy_mode": dict.fromkeys([PREDICTOR, INPUT_NAME, OUTPUT_NAME], "assign")},
         log_model_kwargs={
             "name": MODEL_NAME,
             "signature": SIGNATURE,

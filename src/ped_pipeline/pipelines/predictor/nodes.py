@@ -17,13 +17,17 @@ from ped_pipeline.predict import PredictInputError
 from ped_pipeline.predict.bundle import PredictorBundle, assemble_bundle
 from ped_pipeline.predict.default_method import choose_default_method
 from ped_pipeline.predict.predictor import Predictor
+from ped_pipeline.predict.result import answers_as_dicts
 from ped_pipeline.predict.settings import PredictSettings
 from ped_pipeline.selection.settings import with_dt
 
 logger = logging.getLogger(__name__)
 
 # The request's constant columns (one value per request), beside the observed rows.
-REQUEST_OPTIONS = ("method", "level", "frame", "deadline_ms")
+REQUEST_OPTIONS = ("method", "level", "frame", "deadline_ms", "answer")
+# ``answer``: full (each set with its vertices) or compact (centre and generators only: a third
+# of the bytes, for frames at 10 Hz; the vertices follow from them, docs/predict.md).
+ANSWER_FORMATS = ("full", "compact")
 
 
 def choose_default(
@@ -137,7 +141,7 @@ def predict_observed(predictor: Predictor, observed_tracks: pd.DataFrame) -> lis
     answer per pedestrian × method. Optional constant columns ``method`` (comma-separated names)
     and ``level`` choose the methods and the calibration level (a number, or ``none`` for raw
     sets; absent: the run's level); ``frame`` (true) or ``deadline_ms`` make the rows a frame
-    (``Predictor.predict_frame``).
+    (``Predictor.predict_frame``); ``answer: compact`` leaves out the sets' vertices.
 
     Bad input raises an ``MlflowException`` (INVALID_PARAMETER_VALUE) with the predictor's message:
     the scoring server answers it with HTTP 400 and the message in its ``message`` field.
@@ -162,6 +166,9 @@ def _answers(predictor: Predictor, observed_tracks: pd.DataFrame) -> list[dict]:
     if "method" in options:
         methods = [m.strip() for m in str(options["method"]).split(",") if m.strip()]
     level = options.get("level")  # a number or "none" (the column admits both)
+    answer = str(options.get("answer", "full"))
+    if answer not in ANSWER_FORMATS:
+        raise PredictInputError(f"answer={answer!r} must be one of {', '.join(ANSWER_FORMATS)}")
     rows = table.drop(columns=[c for c in REQUEST_OPTIONS if c in table.columns])
     if bool(options.get("frame")) or "deadline_ms" in options:
         deadline = options.get("deadline_ms")
@@ -173,4 +180,4 @@ def _answers(predictor: Predictor, observed_tracks: pd.DataFrame) -> list[dict]:
         )
     else:
         answers = predictor.predict(rows, methods=methods, level=level)
-    return [a.to_dict() for a in answers]
+    return answers_as_dicts(answers, vertices=answer == "full")

@@ -8,6 +8,7 @@ from .nodes import assemble_predictor, choose_default, predict_observed
 
 INPUT_NAME = "observed_tracks"  # what a caller of the MLflow model sends
 PREDICTOR = "predictor"  # the folder inference reads (the model's one artifact)
+OUTPUT_NAME = "predicted_sets"  # what the MLflow model answers
 
 
 def create_pipeline(**kwargs) -> Pipeline:
@@ -59,7 +60,7 @@ def inference_pipeline() -> Pipeline:
             Node(
                 predict_observed,
                 inputs=[PREDICTOR, INPUT_NAME],
-                outputs="predicted_sets",
+                outputs=OUTPUT_NAME,
                 name="predict_observed_node",
             )
         ]

@@ -1,0 +1,30 @@
+"""Each cluster's distance to a query: that of its nearest member (``nearest_member_distances``)."""
+
+import numpy as np
+import pytest
+
+from ped_pipeline.clustering import nearest_member_distances
+
+
+@pytest.mark.parametrize("metric", ["euclidean", "manhattan", "angular"])
+def test_clusters_ordered_by_their_nearest_member(metric: str) -> None:
+    rng = np.random.default_rng(0)
+    items = rng.normal(size=(40, 3))
+    clusters = rng.integers(0, 5, size=40) * 3  # ids need not be contiguous
+    query = rng.normal(size=3)
+    if metric == "manhattan":
+        gap = np.abs(items - query).sum(axis=1)
+    elif metric == "angular":  # Annoy's: the euclidean distance of unit vectors
+        unit = items / np.linalg.norm(items, axis=1, keepdims=True)
+        gap = np.linalg.norm(unit - query / np.linalg.norm(query), axis=1)
+    else:
+        gap = np.linalg.norm(items - query, axis=1)
+    expected = sorted((gap[clusters == c].min(), c) for c in np.unique(clusters))
+    ids, dist = nearest_member_distances(query, items, clusters, metric)
+    assert ids.tolist() == [c for _, c in expected]
+    np.testing.assert_allclose(dist, [d for d, _ in expected], atol=1e-9)
+
+
+def test_no_items_no_clusters() -> None:
+    ids, dist = nearest_member_distances(np.zeros(2), np.zeros((0, 2)), np.zeros(0))
+    assert len(ids) == 0 and len(dist) == 0

@@ -1,0 +1,43 @@
+"""The JSON answer of many answers in one batched pass (``answers_as_dicts``), full and compact."""
+
+import json
+
+import numpy as np
+
+from ped_pipeline.predict.result import MethodPrediction, StepSet, answers_as_dicts
+from ped_pipeline.reachability import Zonotope
+
+
+def answer(pedestrian: str, sets: list[Zonotope]) -> MethodPrediction:
+    return MethodPrediction(
+        pedestrian=pedestrian, intersection="X", method="physics", status="ok",
+        fallback_reason=None, clusters=(), distance=None, k=0, T=0, level=0.95,
+        calibration="calibrated to 0.95", fold="all",
+        sets=tuple(StepSet(k, 0.1 * k, z) for k, z in enumerate(sets, start=1)),
+    )  # fmt: skip
+
+
+def test_full_and_compact_answers_carry_each_set_exactly() -> None:
+    rng = np.random.default_rng(1)
+    answers = [
+        answer("a", [Zonotope(rng.normal(size=2), rng.normal(size=(2, q))) for q in (2, 5, 9)]),
+        answer("b", [Zonotope([1.0, 1.0]), Zonotope([0.0, 0.0], np.eye(2))]),
+        answer("c", []),
+    ]
+    full = json.loads(json.dumps(answers_as_dicts(answers)))
+    compact = answers_as_dicts(answers, vertices=False)
+    for a, f, c in zip(answers, full, compact, strict=True):
+        assert f["pedestrian"] == c["pedestrian"] == a.pedestrian
+        assert len(f["sets"]) == len(c["sets"]) == len(a.sets)
+        for s, fs, cs in zip(a.sets, f["sets"], c["sets"], strict=True):
+            assert "vertices" not in cs
+            assert fs["step"] == cs["step"] == s.step
+            # padded to the batch's widest set: the same walk up to round-off
+            np.testing.assert_allclose(fs["vertices"], s.zonotope.vertices(), atol=1e-12)
+            np.testing.assert_array_equal(cs["generators"], s.zonotope.generators)
+            np.testing.assert_array_equal(cs["center"], s.zonotope.center)
+            assert fs["area"] == cs["area"]
+            np.testing.assert_allclose(cs["area"], s.zonotope.area(), rtol=1e-12, atol=1e-15)
+    # one answer alone (MethodPrediction.to_dict) is the batch's entry
+    assert answers[0].to_dict() == answers_as_dicts(answers)[0]
+    assert answers[0].to_dict(vertices=False) == compact[0]
