@@ -12,12 +12,15 @@ a time, its real past: 60 rows, the last 50 observed); pedestrians are unique wi
 one core (torch and BLAS threads 1):
 
 * in-process: ``Predictor.predict_frame`` of frames of 1, 8, 32, 64 pedestrians, at least
-  ``--repeats`` frames each, with the default method and ``transformer_clusters`` (one method per
+  ``--repeats`` frames each, with the run's default method (its ``default_method.json``) and
+  ``transformer_clusters`` (one method per
   pedestrian), with the run's history and with the history replicated (``bench_predict``'s
   ``replicated``: mean T ≈ ``--target-columns``); wall clock and the process's CPU time;
 * over HTTP: ``mlflow models serve`` (1 worker) on loopback, a frame of 32 as one request
-  (``frame: true``), ``--http-repeats`` requests;
-* a load test: 4 client threads send frames of 32 for ``--load-seconds`` s and then stop;
+  (``frame: true``), ``--http-repeats`` requests with the full answer and as many with
+  ``answer: compact`` (the sets without their vertices);
+* a load test: 4 client threads send frames of 32 (compact answers) for ``--load-seconds`` s
+  and then stop;
   requests served and failed, their p50/p95, the server's resident memory at start and end.
 
 Targets (issue 23): a frame of 32 ≤ 100 ms p95 on one core, one pedestrian ≤ 5 ms p95 (wall on a
@@ -94,8 +97,8 @@ def time_frames(call, batch: list[pd.DataFrame]) -> tuple[list[float], list[floa
     return wall, cpu
 
 
-def request_body(frame: pd.DataFrame) -> bytes:
-    table = frame.assign(frame=True)
+def request_body(frame: pd.DataFrame, answer: str = "full") -> bytes:
+    table = frame.assign(frame=True, answer=answer)
     return json.dumps({"dataframe_split": table.to_dict(orient="split", index=False)}).encode()
 
 
@@ -173,18 +176,19 @@ def run(args: argparse.Namespace, work: Path) -> None:
     project, run_id = build_run(work)
     build_s = time.perf_counter() - started
 
-    from ped_pipeline.predict.predictor import DEFAULT_METHOD, Predictor
+    from ped_pipeline.predict.predictor import Predictor
 
     data = project / "data" / "sind"
     predictor = Predictor.from_folder(data / "07_model_output" / "predictor")
     pool = window_pool(pd.read_parquet(data / "03_primary" / "tracks.parquet"))
-    methods = list(dict.fromkeys([DEFAULT_METHOD, "transformer_clusters"]))
+    # the run's own default (its inner-CV choice, default_method.json) and transformer_clusters
+    methods = list(dict.fromkeys([predictor.default_method, "transformer_clusters"]))
     result: dict = {
         "cpu_threads": 1,
         "build_run_s": round(build_s, 1),
         "windows_in_pool": len(pool),
         "frames_per_size": args.repeats,
-        "default_method": DEFAULT_METHOD,
+        "default_method": predictor.default_method,
         "load_average_at_start": round(os.getloadavg()[0], 2),
     }
     sample = frames(pool, 32, 5, seed=0)
@@ -216,17 +220,19 @@ def run(args: argparse.Namespace, work: Path) -> None:
 
     server, url = serve(project, run_id, work / "server.log")
     try:
-        bodies = [request_body(f) for f in frames(pool, HTTP_FRAME, args.http_repeats, seed=7)]
-        answer_bytes = post(url, bodies[0])  # warm-up
-        wall = []
-        for body in bodies:
-            start = time.perf_counter()
-            post(url, body)
-            wall.append(1000 * (time.perf_counter() - start))
-        for key, value in percentiles(wall).items():
-            result[f"http_frame{HTTP_FRAME}_{key}"] = round(value, 1)
+        http_frames = frames(pool, HTTP_FRAME, args.http_repeats, seed=7)
+        for answer in ("full", "compact"):  # compact: the sets without their vertices
+            bodies = [request_body(f, answer) for f in http_frames]
+            answer_bytes = post(url, bodies[0])  # warm-up
+            wall = []
+            for body in bodies:
+                start = time.perf_counter()
+                post(url, body)
+                wall.append(1000 * (time.perf_counter() - start))
+            for key, value in percentiles(wall).items():
+                result[f"http_{answer}_frame{HTTP_FRAME}_{key}"] = round(value, 1)
+            result[f"http_{answer}_answer_mb"] = round(answer_bytes / 2**20, 2)
         result["http_request_mb"] = round(len(bodies[0]) / 2**20, 2)
-        result["http_answer_mb"] = round(answer_bytes / 2**20, 2)
         result["load_test"] = load_test(url, bodies, args.load_seconds, server.pid)
     finally:
         os.killpg(server.pid, signal.SIGTERM)

@@ -21,7 +21,9 @@ def test_full_and_compact_answers_carry_each_set_exactly() -> None:
     rng = np.random.default_rng(1)
     answers = [
         answer("a", [Zonotope(rng.normal(size=2), rng.normal(size=(2, q))) for q in (2, 5, 9)]),
-        answer("b", [Zonotope([1.0, 1.0]), Zonotope([0.0, 0.0], np.eye(2))]),
+        answer(
+            "b", [Zonotope([1.0, 1.0]), Zonotope([0.0, 0.0], [[1.0, 2.0, 0.0], [0.0, 0.0, 3.0]])]
+        ),
         answer("c", []),
     ]
     full = json.loads(json.dumps(answers_as_dicts(answers)))
@@ -34,8 +36,14 @@ def test_full_and_compact_answers_carry_each_set_exactly() -> None:
             assert fs["step"] == cs["step"] == s.step
             # padded to the batch's widest set: the same walk up to round-off
             np.testing.assert_allclose(fs["vertices"], s.zonotope.vertices(), atol=1e-12)
-            np.testing.assert_array_equal(cs["generators"], s.zonotope.generators)
+            np.testing.assert_array_equal(fs["generators"], s.zonotope.generators)
             np.testing.assert_array_equal(cs["center"], s.zonotope.center)
+            # compact: the same set from its distinct directions (no two parallel)
+            compact_set = Zonotope(cs["center"], np.reshape(cs["generators"], (2, -1)))
+            np.testing.assert_allclose(compact_set.vertices(), s.zonotope.vertices(), atol=1e-12)
+            g = compact_set.generators
+            cross = np.abs(g[0][:, None] * g[1][None, :] - g[1][:, None] * g[0][None, :])
+            assert (cross[~np.eye(g.shape[1], dtype=bool)] > 1e-9).all()
             assert fs["area"] == cs["area"]
             np.testing.assert_allclose(cs["area"], s.zonotope.area(), rtol=1e-12, atol=1e-15)
     # one answer alone (MethodPrediction.to_dict) is the batch's entry

@@ -11,7 +11,12 @@ from typing import Any
 import numpy as np
 
 from ped_pipeline.reachability import Zonotope
-from ped_pipeline.reachability.zonotope import area_2d, stack_2d, vertices_2d
+from ped_pipeline.reachability.zonotope import (
+    area_2d,
+    sorted_directions_batch,
+    stack_2d,
+    vertices_2d,
+)
 
 UNCALIBRATED = "uncalibrated"  # raw sets, asked for (``level="none"``)
 # Raw sets because the run has no λ table (its calibration found no validation or test instances).
@@ -112,11 +117,16 @@ def answers_as_dicts(
 ) -> list[dict[str, Any]]:
     """:meth:`MethodPrediction.to_dict` of many answers, the areas and vertices of all their sets
     in one batched call each (a frame's answers: ~1,500 sets). Each set: ``step``, ``t``,
-    ``center``, ``generators``, ``vertices`` (unless ``vertices=False``) and its exact ``area``."""
+    ``center``, ``generators``, ``vertices`` and its exact ``area``; ``vertices=False`` (the
+    compact answer): no vertices, and the generators are the set's distinct directions (parallel
+    ones summed: the same zonotope in a few columns, the vertices follow from them)."""
     zonotopes = [s.zonotope for a in answers for s in a.sets]
     centers, generators = stack_2d(zonotopes)
     areas = area_2d(generators).tolist()
     outlines = vertices_2d(centers, generators) if vertices and zonotopes else None
+    if not vertices:  # the set's distinct directions: parallel generators summed, zeros left out
+        merged, counts = sorted_directions_batch(generators)
+        directions = [merged[i, :, :n].tolist() for i, n in enumerate(counts.tolist())]
     out, at = [], 0
     for answer in answers:
         entry = answer.to_dict(with_sets=False)
@@ -126,7 +136,7 @@ def answers_as_dicts(
                 "step": s.step,
                 "t": s.t,
                 "center": s.zonotope.center.tolist(),
-                "generators": s.zonotope.generators.tolist(),
+                "generators": s.zonotope.generators.tolist() if vertices else directions[at],
             }
             if outlines is not None:
                 step["vertices"] = outlines[at].tolist()

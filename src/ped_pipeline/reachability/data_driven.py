@@ -613,9 +613,11 @@ def _propagate(
     for k in range(steps):
         s[:, k] += models.position_terms(g)  # Σ_j h_{Z_P}([g_j; 0]), O(q log T)
         step = np.concatenate([cx @ g, u_gens[:, k], s[:, k, None, None] * wg, wg], axis=2)
-        g, counts = reduce_girard_batch(step, order)
-        out.append((g, counts))
-        g = g[:, :, : counts.max()]
+        counts = np.full(n, step.shape[2])
+        if step.shape[2] > 2 * order:  # Girard's rule applies past 2·order generators only
+            step, counts = reduce_girard_batch(step, order)
+        out.append((step, counts))
+        g = step[:, :, : counts.max()]
     return centers, out, s
 
 
