@@ -64,10 +64,10 @@ data_processing_metrics:
 
 chunk_context:   # one row per chunk: signal, region, crosswalk and motion at its t₀ (docs/data.md, "Context")
   type: ped_pipeline.datasets.atomic.ParquetDataset
-  filepath: ${globals:data_root}/04_feature/chunk_context.parquet
+  filepath: ${globals:data_root}/05_model_input/chunk_context.parquet  # beside the chunks it is joined to
   metadata:
     kedro-viz:
-      layer: feature
+      layer: model_input
 
 context_report:
   type: kedro_mlflow.io.artifacts.MlflowArtifactDataset

@@ -19,6 +19,7 @@ import pandas as pd
 import pytest
 
 from ped_pipeline.predict.predictor import MODEL_NAME
+from ped_pipeline.reachability import Zonotope
 
 pytestmark = pytest.mark.integration  # a kedro run and mlflow models serve
 
@@ -96,6 +97,18 @@ def test_a_frame_is_one_request_and_todays_requests_keep_working(
         np.testing.assert_allclose(
             [s["area"] for s in single["sets"]], [s["area"] for s in in_frame["sets"]], rtol=1e-9
         )
+
+        # the compact answer: the same sets (area, and the polygon rebuilt from its directions)
+        status, text = _post(url, pd.concat([frame, short]).assign(frame=True, answer="compact"))
+        assert status == 200, text
+        compact = json.loads(text)["predictions"]
+        for full_answer, small in zip(answers, compact, strict=True):
+            for f, c in zip(full_answer["sets"], small["sets"], strict=True):
+                assert "vertices" not in c and c["area"] == pytest.approx(f["area"], rel=1e-9)
+                rebuilt = Zonotope(c["center"], np.reshape(c["generators"], (2, -1))).vertices()
+                np.testing.assert_allclose(rebuilt, f["vertices"], atol=1e-9)
+        status, text = _post(url, frame.assign(frame=True, answer="short"))
+        assert status == 400 and "answer='short'" in text
 
         status, text = _post(url, frame.assign(deadline_ms=0.0))
         assert status == 200, text
