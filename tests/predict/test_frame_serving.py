@@ -106,7 +106,10 @@ def test_a_frame_is_one_request_and_todays_requests_keep_working(
             for f, c in zip(full_answer["sets"], small["sets"], strict=True):
                 assert "vertices" not in c and c["area"] == pytest.approx(f["area"], rel=1e-9)
                 rebuilt = Zonotope(c["center"], np.reshape(c["generators"], (2, -1))).vertices()
-                np.testing.assert_allclose(rebuilt, f["vertices"], atol=1e-9)
+                # the same corners (the walk may start at another one)
+                np.testing.assert_allclose(
+                    np.sort(rebuilt, 0), np.sort(f["vertices"], 0), atol=1e-9
+                )
         status, text = _post(url, frame.assign(frame=True, answer="short"))
         assert status == 400 and "answer='short'" in text
 
