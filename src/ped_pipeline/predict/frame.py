@@ -82,7 +82,8 @@ def frame_pedestrians(
     ``settings``: the run's ``ingest`` and window W at dt (:func:`~.observed.window_of`; its
     kinematics derive vx … ay, as :meth:`Predictor.predict`)."""
     table = frame if isinstance(frame, pd.DataFrame) else pd.DataFrame(frame)
-    missing = [c for c in FRAME_COLUMNS if c not in table.columns]
+    given = set(table.columns)  # a set: pandas' own membership test costs more than the frame
+    missing = [c for c in FRAME_COLUMNS if c not in given]
     if missing:
         raise PredictInputError(
             f"frame: missing columns {', '.join(missing)}; a frame has {' '.join(FRAME_COLUMNS)} "
@@ -90,7 +91,7 @@ def frame_pedestrians(
         )
     if table.empty:
         return []
-    samples = all(c in table.columns for c in FEATURES)
+    samples = all(c in given for c in FEATURES)
     columns = FEATURES if samples else RAW_COLUMNS
     try:  # column by column: a frame is small, and selecting a sub-table costs more than this
         values = np.column_stack([table[c].to_numpy(dtype=np.float64) for c in columns])
@@ -393,7 +394,10 @@ def _with_batched_index(
     ctx: FoldContext, infos: Sequence[InstanceInfo], names: Sequence[str]
 ) -> FoldContext:
     """The context with each asked cluster method's index answering the frame's queries from one
-    batched query (the selection and the reported distance read the same rows)."""
+    batched query (the selection and the reported distance read the same rows); one pedestrian's
+    queries go to the index itself."""
+    if len(infos) < 2:
+        return ctx
     state = dict(ctx.state)
     for name in names:
         method = state.get(name)
