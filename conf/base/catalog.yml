@@ -336,6 +336,40 @@ calibration_by_place_markdown:
     kedro-viz:
       layer: reporting
 
+# Per context group (docs/calibration.md, "Coverage per context group"): every method's calibrated
+# coverage per signal_state × motion (calibration.groups) at each level, final step, pooled and
+# (calibration.mondrian) with λ per group; the Mondrian λ (empty without it).
+calibration_by_context:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: ped_pipeline.datasets.atomic.CSVDataset
+    filepath: ${globals:data_root}/08_reporting/calibration_by_context.csv
+    save_args:
+      index: false
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+calibration_by_context_markdown:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: ped_pipeline.datasets.atomic.TextDataset
+    filepath: ${globals:data_root}/08_reporting/calibration_by_context.md
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+calibration_by_context_metrics:
+  type: kedro_mlflow.io.metrics.MlflowMetricsHistoryDataset
+  prefix: calibration_by_context
+
+mondrian_calibration:
+  type: ped_pipeline.datasets.atomic.ParquetDataset
+  filepath: ${globals:data_root}/07_model_output/mondrian_calibration.parquet
+  metadata:
+    kedro-viz:
+      layer: model_output
+
 displacement_errors:
   type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
   dataset:

@@ -8,3 +8,9 @@ calibration:
   interval: 0.90               # nominal coverage of those intervals
   seed: 42                     # resampling seed
   target: per_step             # per_step: λ_k per step (coverage at each step); whole_path: one λ from each instance's largest gauge over the steps (coverage of the whole path)
+  # Coverage per context group (calibration_by_context, docs/calibration.md): the groups are the
+  # combinations of these chunk_context columns (unknown is a value of its own).
+  groups: [signal_state, motion]
+  mondrian: null               # null: pooled λ only (the predictor's); [columns]: also λ per group of these columns (pooled where a group has too few gauges), reported beside the pooled
+  flag_min_instances: 50       # the run summary flags a group with at least this many instances …
+  flag_shortfall: 0.05         # … whose coverage is more than this under its level

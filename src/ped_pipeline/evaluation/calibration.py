@@ -70,9 +70,32 @@ class CalibrationSettings:
             "of paths inside at all steps targeted"
         ),
     ] = PER_STEP
+    groups: Annotated[
+        tuple[str, ...],
+        Field(
+            description="chunk_context columns whose combinations are the context groups of the "
+            "per-group coverage table (calibration_by_context)"
+        ),
+    ] = ("signal_state", "motion")
+    mondrian: Annotated[
+        tuple[str, ...] | None,
+        Field(
+            description="null: one pooled λ (the predictor's); [columns]: also a Mondrian λ per "
+            "combination of these chunk_context columns, from its own calibration gauges (the "
+            "pooled λ where too few), reported per group beside the pooled"
+        ),
+    ] = None
+    flag_min_instances: Annotated[
+        int, Field(description="a context group is flagged from this many instances on")
+    ] = 50
+    flag_shortfall: Annotated[
+        float, Field(description="… when its coverage is more than this under its level")
+    ] = 0.05
 
     def __post_init__(self) -> None:
         checked_target(self.target)
+        if self.mondrian is not None and not self.mondrian:
+            raise ValueError("calibration.mondrian must be null or name at least one column")
         for q in (*self.levels, self.table_level, self.interval):
             if not 0.0 < q < 1.0:
                 raise ValueError(f"calibration levels must lie in (0, 1), got {q}")

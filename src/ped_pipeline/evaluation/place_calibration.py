@@ -63,7 +63,7 @@ def calibration_by_place(  # noqa: PLR0913 (the calibration's settings, by name)
     rng = np.random.default_rng(seed)
     out = []
     for (place, method, level), group in rows.groupby(["place", "method", "level"], sort=True):
-        low, high = _coverage_interval(group, resamples, interval, rng)
+        low, high = coverage_interval(group, resamples, interval, rng)
         out.append(
             {
                 "place": place,
@@ -86,7 +86,7 @@ def calibration_by_place(  # noqa: PLR0913 (the calibration's settings, by name)
     return table[list(PLACE_COLUMNS)]
 
 
-def _coverage_interval(
+def coverage_interval(
     group: pd.DataFrame, resamples: int, interval: float, rng: np.random.Generator
 ) -> tuple[float, float]:
     """The ``interval`` bounds of the coverage over resamples of the group's tracks (λ fixed)."""

@@ -36,6 +36,7 @@ HEADLINE_DATASETS = (
     "reachability_summary",
     "evaluation_summary",
     "calibration_summary",
+    "calibration_by_context",
     "default_method_table",
 )
 TABLE_I_DATASETS = ("table_i_markdown", "table_i")
@@ -279,6 +280,25 @@ class EqualCoverage:
         return out
 
 
+def context_flags(table: Any | None) -> list[str]:
+    """The context groups ``calibration_by_context`` flags (at least
+    ``calibration.flag_min_instances`` instances, coverage more than ``calibration.flag_shortfall``
+    under the level), one line each, or one line saying none is; nothing without the table."""
+    if table is None or len(table) == 0:
+        return []
+    hit = table[table["flagged"].astype(bool)]
+    if hit.empty:
+        return ["context groups: none flagged (calibration_by_context: coverage per group)"]
+    out = [f"context groups flagged, coverage under the level (calibration_by_context): {len(hit)}"]
+    out += [
+        f"  {r['scheme']:<8} {method_label(r['method']):<14} {r['group']:<20} "
+        f"{100 * float(r['level']):g} %: coverage {_shown(r['coverage'], 100, '%')} "
+        f"of {int(r['instances'])} instances"
+        for r in hit.to_dict("records")
+    ]
+    return out
+
+
 def summary_lines(record: RunRecord, error: BaseException | None = None) -> list[str]:
     """The summary of a finished (``error`` None) or failed run, one string per line."""
     saved = record.saved
@@ -304,6 +324,7 @@ def summary_lines(record: RunRecord, error: BaseException | None = None) -> list
     )
     if equal is not None:
         lines += equal.lines()
+    lines += context_flags(saved.get("calibration_by_context"))
     results = saved.get("evaluation_summary") or saved.get("reachability_summary")
     if results:
         lines += MethodResults.from_report(results).lines()

@@ -15,6 +15,7 @@ from ped_pipeline.evaluation.calibration_report import (
     equal_coverage_markdown,
     equal_coverage_table,
 )
+from ped_pipeline.evaluation.context_coverage import context_calibration
 from ped_pipeline.evaluation.displacement import (
     constant_velocity,
     displacement_errors,
@@ -219,6 +220,30 @@ def calibration_per_place(
     markdown = place_markdown(table)
     logger.info("calibration per place:\n%s", markdown)
     return table, markdown
+
+
+def calibration_per_context(
+    reachable_sets: pd.DataFrame,
+    calibration_sets: pd.DataFrame,
+    chunk_context: pd.DataFrame,
+    calibration_parameters: dict,
+) -> tuple[pd.DataFrame, pd.DataFrame, str, dict]:
+    """Every method's calibrated coverage per context group (``calibration.groups``) at each
+    level, final step, pooled and with ``calibration.mondrian`` Mondrian: the table, the Mondrian
+    λ, Markdown and MLflow metrics (docs/calibration.md, "Coverage per context group")."""
+    rows, per_fold = _calibrated_rows(reachable_sets, calibration_sets)
+    validation = None
+    if not per_fold:
+        validation = calibration_sets[calibration_sets["split"] == "validation"]
+    result = context_calibration(
+        rows,
+        chunk_context,
+        CalibrationSettings.from_params(calibration_parameters),
+        per_fold=per_fold,
+        calibration_sets=validation,
+    )
+    logger.info("calibration per context group:\n%s", result.markdown)
+    return result.table, result.lambdas, result.markdown, result.metrics
 
 
 def constant_velocity_errors(

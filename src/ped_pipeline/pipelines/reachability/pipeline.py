@@ -9,6 +9,7 @@ from .nodes import (
     build_intersection_regions,
     build_reachability_instances,
     calibrate_methods,
+    calibration_per_context,
     calibration_per_place,
     compute_calibration_sets,
     compute_reachable_sets,
@@ -104,6 +105,22 @@ def create_pipeline(demo_regions: bool = False, **kwargs) -> Pipeline:
                 inputs=["reachable_sets", "calibration_sets", "calibration", "params:calibration"],
                 outputs=["calibration_by_place", "calibration_by_place_markdown"],
                 name="calibration_per_place_node",
+            ),
+            Node(
+                calibration_per_context,
+                inputs=[
+                    "reachable_sets",
+                    "calibration_sets",
+                    "chunk_context",
+                    "params:calibration",
+                ],
+                outputs=[
+                    "calibration_by_context",
+                    "mondrian_calibration",
+                    "calibration_by_context_markdown",
+                    "calibration_by_context_metrics",
+                ],
+                name="calibration_per_context_node",
             ),
             Node(
                 constant_velocity_errors,
