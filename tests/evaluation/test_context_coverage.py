@@ -277,3 +277,34 @@ def test_without_mondrian_only_pooled_rows():
     assert context_flags(result.table) == [
         "context groups: none flagged (calibration_by_context: coverage per group)"
     ]
+
+
+def test_context_calibration_split_conformal_takes_lambda_from_the_validation_rows():
+    """Without CV: λ from the validation rows (gauges 1 … 19, one group), applied to the test
+    rows; a test group absent from validation takes the pooled λ (fallback)."""
+    val, test = ids_of("v", 19), ids_of("t", 4)
+    validation = reachable_rows(val, np.arange(1.0, 20.0), 0)
+    tested = reachable_rows(test, [17.5, 18.5, 1.0, 18.5], 0)
+    context = pd.DataFrame(
+        {
+            "chunk_id": val + test,
+            "signal_state": ["red"] * 21 + ["green"] * 2,
+            "motion": "walking",
+        }
+    )
+    settings = CalibrationSettings(levels=(0.9,), resamples=50, mondrian=("signal_state",))
+    result = context_calibration(
+        tested, context, settings, per_fold=False, calibration_sets=validation
+    )
+    table = result.table.set_index(["scheme", GROUP])
+    # λ = the ⌈20·0.9⌉ = 18th of 1 … 19 = 18, pooled and for red (all validation rows are red)
+    assert table.loc[("pooled", "red/walking"), "coverage"] == 0.5  # 17.5 in, 18.5 out
+    assert table.loc[("pooled", "green/walking"), "coverage"] == 0.5  # 1.0 in, 18.5 out
+    assert table.loc[("mondrian", "red/walking"), "coverage"] == 0.5
+    assert table.loc[("mondrian", "green/walking"), "fallback"]
+    assert not table.loc[("mondrian", "red/walking"), "fallback"]
+    assert set(result.lambdas.loc[result.lambdas["fallback"], GROUP]) == {"green"}
+    empty = context_calibration(
+        tested, context, settings, per_fold=False, calibration_sets=validation.iloc[:0]
+    )
+    assert empty.table.empty

@@ -244,10 +244,11 @@ def context_calibration(  # noqa: PLR0913 (the run's calibrated rows and setting
     ``calibrated_sets``: the out-of-fold ``reachable_sets`` (``per_fold``, cross-conformal) or
     the test rows of the split; ``calibration_sets``: without CV, the validation rows λ comes
     from (None with CV: the out-of-fold gauges calibrate each other)."""
-    columns = ["scheme", GROUP, *GROUP_COVERAGE_COLUMNS[2:]]
+    columns = list(GROUP_COVERAGE_COLUMNS)
     empty = pd.DataFrame({c: pd.Series(dtype=object) for c in columns})
     no_lambdas = pd.DataFrame({c: pd.Series(dtype=object) for c in MONDRIAN_LAMBDA_COLUMNS})
-    if calibrated_sets.empty or (not per_fold and calibration_sets is None):
+    no_calibration_set = not per_fold and (calibration_sets is None or calibration_sets.empty)
+    if calibrated_sets.empty or no_calibration_set:  # as calibration_report: not calibratable
         return ContextCalibration(
             empty, no_lambdas, "# Coverage per context group\n\nnothing calibrated\n", {}
         )
@@ -289,8 +290,8 @@ def context_calibration(  # noqa: PLR0913 (the run's calibrated rows and setting
 
 
 def context_metrics(table: pd.DataFrame) -> dict:
-    """``<scheme>.<method>.<group>.coverage_<level %>`` and ``….instances_<level %>`` (group
-    label with ``_`` for the separator: MLflow keys allow no ``/`` inside a name part)."""
+    """``<scheme>.<method>.<group>.coverage_<level %>`` and ``….instances_<level %>``, the
+    group's ``/`` as ``_`` (one name part, as the other calibration metrics)."""
     metrics = {}
     for r in table.to_dict("records"):
         group = str(r[GROUP]).replace(GROUP_SEPARATOR, "_")
