@@ -6,6 +6,7 @@ minutes on a shared machine, so it is not part of the tests (docs/ethucy.md give
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 from conftest import project_parameters
 from kedro.io import DataCatalog, MemoryDataset
@@ -21,6 +22,7 @@ from ped_pipeline.trajectories import (
     ingest_recordings,
     split_tracks,
 )
+from ped_pipeline.trajectories.context import CONTEXT_COLUMNS
 
 FILES = (
     "biwi_eth",
@@ -97,6 +99,8 @@ def test_leave_one_scene_out_on_synthetic_files():
             "params:reachability.steps": MemoryDataset(reachability["steps"]),
             "params:reachability.regions": MemoryDataset(reachability["regions"]),
             "params:chunking.chunk_length": MemoryDataset(chunking.chunk_length),
+            # no context known (every instance "unknown": one group for coverage by context)
+            "chunk_context": MemoryDataset(pd.DataFrame(columns=list(CONTEXT_COLUMNS))),
             "params:dt": MemoryDataset(params["dt"]),
             **{name: MemoryDataset("unused") for name in CLUSTER_INPUTS},
             "params:cluster": MemoryDataset(params["cluster"]),

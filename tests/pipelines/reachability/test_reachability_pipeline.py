@@ -31,6 +31,7 @@ from ped_pipeline.trajectories import (
     ingest_recordings,
     split_tracks,
 )
+from ped_pipeline.trajectories.context import CONTEXT_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[3]
 CLUSTER_METHOD_INPUTS = (
@@ -123,6 +124,8 @@ def _run_stage(**overrides) -> dict:
             "params:reachability": MemoryDataset(params),
             "params:reachability.steps": MemoryDataset(params["steps"]),
             "params:chunking.chunk_length": MemoryDataset(50),
+            # no context known (every instance "unknown": one group for coverage by context)
+            "chunk_context": MemoryDataset(pd.DataFrame(columns=list(CONTEXT_COLUMNS))),
             "params:reachability.regions": MemoryDataset(params["regions"]),
             "params:dt": MemoryDataset(DT),
             # Inputs of the cluster methods, which these methods never read.
