@@ -15,9 +15,13 @@ import io
 import os
 import platform
 import shutil
+import signal
+import socket
 import subprocess
 import sys
 import tempfile
+import time
+import urllib.request
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -67,14 +71,54 @@ LAYERS = (
 )
 
 # Fixtures that run Kedro (a session in a subprocess) or hand a test a project to run it in.
-KEDRO_FIXTURES = {"project_copy", "new_project", "run_kedro", "demo_processed", "sind_processed"}
+KEDRO_FIXTURES = {
+    "project_copy",
+    "new_project",
+    "run_kedro",
+    "demo_processed",
+    "sind_processed",
+    "sind_run",
+    "served_sind_model",
+    "small_demo_run",
+}
 INTEGRATION = "integration"
+
+# The work units of the two xdist workers (``--dist loadgroup --no-loadscope-reorder``,
+# docs/testing.md "Scheduling"): a test file is one unit unless its tests name a group
+# (``pytest.mark.xdist_group``), as the tests that share one session fixture's Kedro run do. The
+# units go out in this order: these first, heaviest first (their costs measured in
+# docs/testing.md), so that neither worker is left with a long one at the end; then every other
+# unit with an integration test; then the unit tests, which fill the gaps.
+HEAVIEST_FIRST = (
+    "default_demo",  # the 60-epoch default demo: the longest single test
+    "sind_run",  # one kedro run --env=sind shared by three files, and mlflow models serve
+    "tests/hooks/test_data_root.py",
+    "small_demo_run",  # one small demo run shared by the metrics, viz and notebook tests
+)
+
+
+def _work_unit(item: pytest.Item) -> str:
+    """The item's xdist group; an item without one gets its file's (what ``loadfile`` did)."""
+    names = [m.args[0] if m.args else m.kwargs["name"] for m in item.iter_markers("xdist_group")]
+    if len(names) > 1:
+        raise pytest.UsageError(f"{item.nodeid} is in more than one xdist_group: {names}")
+    if not names:
+        names = [item.nodeid.split("::")[0]]
+        item.add_marker(pytest.mark.xdist_group(names[0]))
+    return names[0]
+
+
+def _start_rank(unit: str, integration: bool) -> int:
+    if unit in HEAVIEST_FIRST:
+        return HEAVIEST_FIRST.index(unit)
+    return len(HEAVIEST_FIRST) + (0 if integration else 1)
 
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """A test that uses a Kedro fixture must be marked integration (so that the fast tier,
-    ``-m "not integration"``, never starts a Kedro run)."""
+    ``-m "not integration"``, never starts a Kedro run). Each item gets its work unit, and the
+    items are ordered by unit as :data:`HEAVIEST_FIRST` says (each unit's items keep their order)."""
     unmarked = [
         f"{item.nodeid} (uses {', '.join(sorted(KEDRO_FIXTURES & set(item.fixturenames)))})"
         for item in items
@@ -86,6 +130,14 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             "tests that use a Kedro fixture must be marked @pytest.mark.integration "
             "(docs/testing.md): " + "; ".join(unmarked)
         )
+    units = {item: _work_unit(item) for item in items}
+    has_integration = {u for item, u in units.items() if item.get_closest_marker(INTEGRATION)}
+    rank = {u: _start_rank(u, u in has_integration) for u in units.values()}
+    order = {item: i for i, item in enumerate(items)}
+    first = {}
+    for item in items:
+        first.setdefault(units[item], order[item])
+    items.sort(key=lambda item: (rank[units[item]], first[units[item]], order[item]))
 
 
 @contextmanager
@@ -358,3 +410,97 @@ def sind_processed(tmp_path_factory, sind_root: Path) -> SimpleNamespace:
         project, "run", "--env=sind", "--pipelines=data_processing", f"--params=raw_dir={sind_root}"
     )
     return processed(project, project / "data" / "sind", env="sind")
+
+
+@pytest.fixture(scope="session")
+def sind_run(tmp_path_factory, sind_root: Path) -> SimpleNamespace:
+    """``kedro run --env=sind`` (the default pipeline, 2 epochs) in a fresh project copy, logged to
+    this worker's store. The predictor, CLI, serving, frame and replay tests read this one run
+    (``xdist_group("sind_run")``: one worker runs it); ``log`` is its ``info.log`` as the run left
+    it (later runs in the project append to the file)."""
+    project = copy_project(tmp_path_factory.mktemp("sind_run") / "project")
+    result = kedro_in(
+        project,
+        TRACKING_URI,
+        "run",
+        "--env=sind",
+        f"--params=raw_dir={sind_root},train.max_epochs=2",
+    )
+    if result.returncode != 0:
+        raise AssertionError(
+            f"kedro run --env=sind failed:\n{result.stdout[-4000:]}\n{result.stderr[-4000:]}"
+        )
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(TRACKING_URI)
+    experiment = client.get_experiment_by_name("ped_pipeline_sind")
+    [latest] = client.search_runs(
+        [experiment.experiment_id], order_by=["attributes.start_time DESC"], max_results=1
+    )
+    data = project / "data" / "sind"
+    return SimpleNamespace(
+        project=project,
+        result=result,
+        log=(project / "info.log").read_text(),
+        run_id=latest.info.run_id,
+        folder=data / "07_model_output" / "predictor",
+        reachable_sets=pd.read_parquet(data / "07_model_output" / "reachable_sets.parquet"),
+        chunks=pd.read_parquet(data / "05_model_input" / "chunks.parquet"),
+        tracks=pd.read_parquet(data / "03_primary" / "tracks.parquet"),
+    )
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="session")
+def served_sind_model(sind_run: SimpleNamespace, tmp_path_factory) -> Iterator[str]:
+    """``mlflow models serve`` of :func:`sind_run`'s model, started once (it takes a while): the
+    URL of its ``/invocations``. Stopped at the end of the session."""
+    from ped_pipeline.predict.predictor import MODEL_NAME
+
+    port = free_port()
+    log = tmp_path_factory.mktemp("served") / "server.log"
+    server = subprocess.Popen(
+        ["mlflow", "models", "serve", "-m", f"runs:/{sind_run.run_id}/{MODEL_NAME}",
+         "--env-manager", "local", "-h", "127.0.0.1", "-p", str(port), "-w", "1"],
+        cwd=sind_run.project, env=kedro_env(TRACKING_URI), start_new_session=True,
+        stdout=log.open("w"), stderr=subprocess.STDOUT,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 180
+        while True:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/ping", timeout=2):
+                    break
+            except OSError:
+                assert server.poll() is None, log.read_text()[-3000:]
+                assert time.monotonic() < deadline, "the model server did not start in 180 s"
+                time.sleep(1)
+        yield f"http://127.0.0.1:{port}/invocations"
+    finally:
+        os.killpg(server.pid, signal.SIGTERM)
+        server.wait(timeout=30)
+
+
+# The small demo through the whole default pipeline, a 2-epoch default encoder.
+SMALL_DEMO_RUN = f"{SMALL_DEMO},train.max_epochs=2,train.progress=false,reachability.progress=false"
+
+
+@pytest.fixture(scope="session")
+def small_demo_run(tmp_path_factory) -> SimpleNamespace:
+    """``kedro run --pipelines=demo`` of :data:`SMALL_DEMO_RUN` in a fresh project copy, against a
+    store of its own (``uri``) that holds this one run. The metrics, kedro viz and notebook tests
+    read it (``xdist_group("small_demo_run")``: one worker runs it)."""
+    folder = tmp_path_factory.mktemp("small_demo_run")
+    project = copy_project(folder / "project")
+    uri = store_uri(folder)
+    result = kedro_in(project, uri, "run", "--pipelines=demo", f"--params={SMALL_DEMO_RUN}")
+    if result.returncode != 0:
+        raise AssertionError(
+            f"kedro run --pipelines=demo failed:\n{result.stdout[-4000:]}\n{result.stderr[-4000:]}"
+        )
+    return SimpleNamespace(project=project, uri=uri)

@@ -9,12 +9,12 @@ from fractions import Fraction
 
 import pandas as pd
 import pytest
-from conftest import SMALL_DEMO
 from mlflow.tracking import MlflowClient
 
 from ped_pipeline.selection.settings import METHOD_LABELS
 
-pytestmark = pytest.mark.integration  # a real kedro run
+# a real kedro run: small_demo_run (conftest.py), shared by the tests of its group
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("small_demo_run")]
 
 METHOD_IDS = {"baseline", "labeling", "raw_clusters", "transformer_clusters", "physics"}
 
@@ -30,11 +30,9 @@ def _without_method(key: str) -> str:
     return ".".join(part for part in key.split(".") if part not in METHOD_IDS)
 
 
-def test_a_demo_run_logs_each_fact_once(project_copy, run_kedro, tmp_path, monkeypatch):
-    store = f"sqlite:///{tmp_path / 'metrics.db'}"
-    monkeypatch.setenv("MLFLOW_TRACKING_URI", store)
-    run_kedro(project_copy, "run", "--pipelines=demo", f"--params={SMALL_DEMO},train.max_epochs=2")
-    client = MlflowClient(store)
+def test_a_demo_run_logs_each_fact_once(small_demo_run):
+    project_copy = small_demo_run.project
+    client = MlflowClient(small_demo_run.uri)
     experiments = [e.experiment_id for e in client.search_experiments()]
     (run,) = client.search_runs(experiments)
     metrics = run.data.metrics

@@ -7,7 +7,6 @@ import json
 import subprocess
 
 import pytest
-from conftest import SMALL_DEMO
 from mlflow.tracking import MlflowClient
 
 pytestmark = pytest.mark.integration  # real kedro runs in project copies
@@ -74,10 +73,10 @@ def test_sind_stages_run_one_by_one_without_the_demo(project_copy, run_kedro, si
     assert [p for p in data.rglob("*") if "demo" in p.name] == []
 
 
-def test_kedro_viz_shows_stages_layers_and_every_dataset(project_copy, run_kedro):
-    run_kedro(project_copy, "run", "--pipelines=demo", f"--params={SMALL_DEMO},train.max_epochs=2")
-    run_kedro(project_copy, "viz", "build", "--include-previews")
-    api = project_copy / "build" / "api"
+@pytest.mark.xdist_group("small_demo_run")  # its run (conftest.py) shared with other files
+def test_kedro_viz_shows_stages_layers_and_every_dataset(small_demo_run, run_kedro):
+    run_kedro(small_demo_run.project, "viz", "build", "--include-previews")
+    api = small_demo_run.project / "build" / "api"
     for name in ("main", "pipelines/demo"):
         graph = json.loads((api / name).read_text())
         assert graph["layers"] == [

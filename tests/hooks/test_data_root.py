@@ -143,7 +143,10 @@ def test_a_normalisation_of_another_fit_is_refused_naming_both_files(project):
         shutil.copy(models / name, kept / name)
     project.ok("--pipelines=train", f"--params={TINY_TRAIN},train.max_epochs=1")
     project.ok("--pipelines=embed")
+    whole = project.project / "whole"
+    whole.mkdir()
     for name in ("encoder_normalisation.json", "encoder_normalisation.json.stamp.json"):
+        shutil.copy(models / name, whole / name)
         shutil.copy(kept / name, models / name)  # what a killed run leaves: one file rewritten
     embed = kedro_in(project.project, project.uri, "run", "--pipelines=embed")
     assert embed.returncode != 0
@@ -153,13 +156,14 @@ def test_a_normalisation_of_another_fit_is_refused_naming_both_files(project):
         r"belong together",
         line,
     ), line
+    for name in ("encoder_normalisation.json", "encoder_normalisation.json.stamp.json"):
+        shutil.copy(whole / name, models / name)  # the pair whole again, for the next tests
 
 
 def test_flipped_bytes_in_the_model_are_refused(project):
-    models = project.models
-    project.ok("--pipelines=train", f"--params={TINY_TRAIN},train.max_epochs=1")
-    model = models / "encoder_model.pt"
-    data = bytearray(model.read_bytes())
+    model = project.models / "encoder_model.pt"  # of a whole pair (the tests above leave one)
+    whole = model.read_bytes()
+    data = bytearray(whole)
     middle = len(data) // 2
     data[middle : middle + 64] = bytes(b ^ 0xFF for b in data[middle : middle + 64])
     model.write_bytes(bytes(data))
@@ -168,10 +172,10 @@ def test_flipped_bytes_in_the_model_are_refused(project):
     line = error_line(embed)
     assert "encoder_model.pt does not match its fit stamp" in line
     assert "encoder_model.pt.stamp.json" in line
+    model.write_bytes(whole)  # the pair whole again, for the next tests
 
 
 def test_cv_folds_above_the_number_of_tracks_is_refused(project):
-    project.ok("--pipelines=train", f"--params={TINY_TRAIN},train.max_epochs=1")
     project.ok("--pipelines=embed,cluster")
     split = pd.read_parquet(project.project / "data/05_model_input/track_split.parquet")
     n_tracks = split["track_id"].str.replace(r"~\d+$", "", regex=True).nunique()

@@ -1,5 +1,5 @@
-"""The notebooks run on a finished run's outputs: a small default run in a project copy, then each
-notebook executed top to bottom in a real kernel (nbclient)."""
+"""The notebooks run on a finished run's outputs: a small default run in a project copy
+(``small_demo_run``), then each notebook executed top to bottom in a real kernel (nbclient)."""
 
 from __future__ import annotations
 
@@ -11,18 +11,15 @@ import nbformat
 import pytest
 from nbclient import NotebookClient
 
-pytestmark = pytest.mark.integration  # a kedro run, then the notebook in a kernel
+# a kedro run (small_demo_run, conftest.py, shared by the tests of its group), then the notebook
+# in a kernel
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("small_demo_run")]
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
-SMALL_RUN = (
-    "demo.n_pedestrians=40,demo.n_recordings=2,demo.recording_duration_s=300,"
-    "train.max_epochs=2,train.progress=false,reachability.progress=false"
-)
 
 
-def test_reachable_sets_notebook_draws_an_instance_of_a_finished_run(project_copy, run_kedro):
-    run_kedro(project_copy, "run", "--pipelines=demo", f"--params={SMALL_RUN}")
-    notebooks = project_copy / "notebooks"
+def test_reachable_sets_notebook_draws_an_instance_of_a_finished_run(small_demo_run):
+    notebooks = small_demo_run.project / "notebooks"
     shutil.copytree(PROJECT_ROOT / "notebooks", notebooks)
     notebook = nbformat.read(notebooks / "reachable_sets.ipynb", as_version=4)
 

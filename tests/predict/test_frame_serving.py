@@ -1,34 +1,21 @@
 """A frame as one HTTP request to the served MLflow model (``frame: true`` / ``deadline_ms``),
-beside today's request format, on a real small run of the SinD sample."""
+beside today's request format, on a real small run of the SinD sample (``sind_run``)."""
 
 from __future__ import annotations
 
 import json
-import os
-import signal
-import socket
-import subprocess
-import time
 import urllib.error
 import urllib.request
-from pathlib import Path
 
-import mlflow
 import numpy as np
 import pandas as pd
 import pytest
 
-from ped_pipeline.predict.predictor import MODEL_NAME
-
-pytestmark = pytest.mark.integration  # a kedro run and mlflow models serve
+# a kedro run and mlflow models serve: the sind_run fixture and its server (conftest.py), shared
+# by the files of the group
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("sind_run")]
 
 FEATURES = ["x", "y", "vx", "vy", "ax", "ay"]
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _post(url: str, table: pd.DataFrame) -> tuple[int, str]:
@@ -44,65 +31,39 @@ def _post(url: str, table: pd.DataFrame) -> tuple[int, str]:
 
 
 def test_a_frame_is_one_request_and_todays_requests_keep_working(
-    new_project, run_kedro, sind_root: Path, tmp_path: Path
+    sind_run, served_sind_model
 ) -> None:
-    project = new_project("frame_serving")
-    run_kedro(project, "run", "--env=sind", f"--params=raw_dir={sind_root},train.max_epochs=2")
-    experiment = mlflow.get_experiment_by_name("ped_pipeline_sind")
-    run_id = str(mlflow.search_runs([experiment.experiment_id]).iloc[0]["run_id"])
-    tracks = pd.read_parquet(project / "data" / "sind" / "03_primary" / "tracks.parquet")
     windows = [
         track.iloc[-60:].assign(pedestrian=str(name))
-        for name, track in list(tracks.sort_values("t").groupby("track_id"))[:4]
+        for name, track in list(sind_run.tracks.sort_values("t").groupby("track_id"))[:4]
     ]
     frame = pd.concat(windows)[["pedestrian", "intersection", "t", *FEATURES]]
     short = windows[0].iloc[-8:].assign(pedestrian="short")[frame.columns]
-    port = _free_port()
-    log = tmp_path / "server.log"
-    server = subprocess.Popen(
-        ["mlflow", "models", "serve", "-m", f"runs:/{run_id}/{MODEL_NAME}", "--env-manager",
-         "local", "-h", "127.0.0.1", "-p", str(port), "-w", "1"],
-        cwd=project, env=os.environ.copy(), start_new_session=True,
-        stdout=log.open("w"), stderr=subprocess.STDOUT,
-    )  # fmt: skip
-    try:
-        deadline = time.monotonic() + 180
-        while True:
-            try:
-                with urllib.request.urlopen(f"http://127.0.0.1:{port}/ping", timeout=2):
-                    break
-            except OSError:
-                assert server.poll() is None, log.read_text()[-3000:]
-                assert time.monotonic() < deadline, "server did not start in 180 s"
-                time.sleep(1)
-        url = f"http://127.0.0.1:{port}/invocations"
+    url = served_sind_model
 
-        status, text = _post(url, pd.concat([frame, short]).assign(frame=True))
-        assert status == 200, text
-        answers = json.loads(text)["predictions"]
-        assert [a["pedestrian"] for a in answers] == [*frame["pedestrian"].unique(), "short"]
-        assert answers[-1]["frame_flag"] == "short_past"
-        assert answers[-1]["status"] == "fallback_physics:short_past"
-        assert all("frame_flag" not in a and len(a["sets"]) == 48 for a in answers[:-1])
+    status, text = _post(url, pd.concat([frame, short]).assign(frame=True))
+    assert status == 200, text
+    answers = json.loads(text)["predictions"]
+    assert [a["pedestrian"] for a in answers] == [*frame["pedestrian"].unique(), "short"]
+    assert answers[-1]["frame_flag"] == "short_past"
+    assert answers[-1]["status"] == "fallback_physics:short_past"
+    assert all("frame_flag" not in a and len(a["sets"]) == 48 for a in answers[:-1])
 
-        # today's format: one pedestrian's window, the same answer as in the frame
-        one = windows[1].iloc[-50:][["pedestrian", "intersection", *FEATURES]]
-        status, text = _post(url, one)
-        assert status == 200, text
-        [single] = json.loads(text)["predictions"]
-        in_frame = answers[1]
-        for key in ("pedestrian", "status", "clusters", "K", "T", "calibration"):
-            assert single[key] == in_frame[key], key
-        np.testing.assert_allclose(
-            [s["area"] for s in single["sets"]], [s["area"] for s in in_frame["sets"]], rtol=1e-9
-        )
+    # today's format: one pedestrian's window, the same answer as in the frame
+    one = windows[1].iloc[-50:][["pedestrian", "intersection", *FEATURES]]
+    status, text = _post(url, one)
+    assert status == 200, text
+    [single] = json.loads(text)["predictions"]
+    in_frame = answers[1]
+    for key in ("pedestrian", "status", "clusters", "K", "T", "calibration"):
+        assert single[key] == in_frame[key], key
+    np.testing.assert_allclose(
+        [s["area"] for s in single["sets"]], [s["area"] for s in in_frame["sets"]], rtol=1e-9
+    )
 
-        status, text = _post(url, frame.assign(deadline_ms=0.0))
-        assert status == 200, text
-        assert {a["frame_flag"] for a in json.loads(text)["predictions"]} == {"deadline"}
+    status, text = _post(url, frame.assign(deadline_ms=0.0))
+    assert status == 200, text
+    assert {a["frame_flag"] for a in json.loads(text)["predictions"]} == {"deadline"}
 
-        status, text = _post(url, frame.drop(columns="t").assign(frame=True))
-        assert status == 400 and "missing columns t" in text
-    finally:
-        os.killpg(server.pid, signal.SIGTERM)
-        server.wait(timeout=30)
+    status, text = _post(url, frame.drop(columns="t").assign(frame=True))
+    assert status == 400 and "missing columns t" in text

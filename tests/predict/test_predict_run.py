@@ -5,15 +5,11 @@ from __future__ import annotations
 
 import json
 import os
-import signal
-import socket
 import subprocess
 import sys
-import time
 import urllib.error
 import urllib.request
 from pathlib import Path
-from types import SimpleNamespace
 
 import mlflow
 import numpy as np
@@ -24,31 +20,13 @@ from ped_pipeline.predict import Observed, PredictInputError, read_track_file
 from ped_pipeline.predict.bundle import read_bundle
 from ped_pipeline.predict.predictor import MODEL_NAME, Predictor
 
-pytestmark = pytest.mark.integration  # kedro runs, the CLI and mlflow models serve
+# kedro runs, the CLI and mlflow models serve; the sind_run fixture (conftest.py), run once for
+# the files of its group
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("sind_run")]
 
 
 SIND_FILE = Path("Changchun/changchun_pudong_507_009/Ped_smoothed_tracks.csv")
 FEATURES = ["x", "y", "vx", "vy", "ax", "ay"]
-
-
-@pytest.fixture(scope="module")
-def sind_run(new_project, run_kedro, sind_root: Path) -> SimpleNamespace:
-    """``kedro run --env=sind`` (the default pipeline, 2 epochs) in a fresh project copy."""
-    project = new_project("predict")
-    result = run_kedro(
-        project, "run", "--env=sind", f"--params=raw_dir={sind_root},train.max_epochs=2"
-    )
-    experiment = mlflow.get_experiment_by_name("ped_pipeline_sind")
-    runs = mlflow.search_runs([experiment.experiment_id], order_by=["start_time DESC"])
-    data = project / "data" / "sind"
-    return SimpleNamespace(
-        project=project,
-        result=result,
-        run_id=str(runs.iloc[0]["run_id"]),
-        folder=data / "07_model_output" / "predictor",
-        reachable_sets=pd.read_parquet(data / "07_model_output" / "reachable_sets.parquet"),
-        chunks=pd.read_parquet(data / "05_model_input" / "chunks.parquet"),
-    )
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +37,7 @@ def predictor(sind_run) -> Predictor:
 def test_the_model_is_logged_with_the_runs_own_example_and_no_warning(sind_run) -> None:
     console = sind_run.result.stdout + sind_run.result.stderr
     assert "WARNING" not in console, [line for line in console.splitlines() if "WARNING" in line]
-    assert " - WARNING - " not in (sind_run.project / "info.log").read_text()
+    assert " - WARNING - " not in sind_run.log
     model = mlflow.models.Model.load(f"runs:/{sind_run.run_id}/{MODEL_NAME}")
     example = model.load_input_example(
         mlflow.artifacts.download_artifacts(f"runs:/{sind_run.run_id}/{MODEL_NAME}")
@@ -305,12 +283,6 @@ def test_cli_on_a_sind_file_and_an_xy_file(sind_run, sind_root, tmp_path) -> Non
     assert failed.stderr.strip().splitlines()[-1].startswith("Error: unknown method(s)")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _post(url: str, body: dict) -> tuple[int, str]:
     request = urllib.request.Request(
         url, json.dumps(body).encode(), {"Content-Type": "application/json"}
@@ -322,82 +294,41 @@ def _post(url: str, body: dict) -> tuple[int, str]:
         return error.code, error.read().decode()
 
 
-def test_served_model_answers_sets_and_bad_input(sind_run, sind_root, tmp_path) -> None:
-    port = _free_port()
-    server = subprocess.Popen(
-        [
-            "mlflow",
-            "models",
-            "serve",
-            "-m",
-            f"runs:/{sind_run.run_id}/{MODEL_NAME}",
-            "--env-manager",
-            "local",
-            "-h",
-            "127.0.0.1",
-            "-p",
-            str(port),
-            "-w",
-            "1",
-        ],
-        cwd=sind_run.project,
-        env=os.environ.copy(),
-        start_new_session=True,
-        stdout=(tmp_path / "server.log").open("w"),
-        stderr=subprocess.STDOUT,
+def test_served_model_answers_sets_and_bad_input(sind_run, served_sind_model, sind_root) -> None:
+    url = served_sind_model
+    past = read_track_file(sind_root / SIND_FILE, track_id="P1")[0].past
+    table = pd.DataFrame(past, columns=FEATURES).assign(pedestrian="P1", intersection="Changchun")
+    body = {"dataframe_split": table.to_dict(orient="split", index=False)}
+    status, text = _post(url, body)
+    assert status == 200, text
+    [answer] = json.loads(text)["predictions"]
+    default = json.loads((sind_run.folder / "default_method.json").read_text())["method"]
+    assert answer["method"] == default and len(answer["sets"]) == 48
+    assert (answer["level"], answer["fold"]) == (0.95, "validation")
+    assert answer["calibration"].startswith("calibrated to 0.95")
+    assert answer["new_intersection"] is False
+
+    # a new intersection over HTTP, raw sets asked explicitly
+    elsewhere = table.assign(intersection="Xian", method="baseline,raw_clusters", level="none")
+    status, text = _post(url, {"dataframe_split": elsewhere.to_dict(orient="split", index=False)})
+    assert status == 200, text
+    answers = {a["method"]: a for a in json.loads(text)["predictions"]}
+    assert all(a["new_intersection"] and a["intersection"] == "Xian" for a in answers.values())
+    assert answers["baseline"]["status"] == "fallback_physics:no_own_intersection_history"
+    assert all(a["level"] is None for a in answers.values())
+    assert all(len(a["sets"]) == 48 for a in answers.values())
+    # a number as the level
+    status, text = _post(
+        url, {"dataframe_split": table.assign(level=0.9).to_dict(orient="split", index=False)}
     )
-    try:
-        deadline = time.monotonic() + 180
-        while True:
-            try:
-                with urllib.request.urlopen(f"http://127.0.0.1:{port}/ping", timeout=2):
-                    break
-            except OSError:
-                assert server.poll() is None, (tmp_path / "server.log").read_text()[-3000:]
-                assert time.monotonic() < deadline, "server did not start in 180 s"
-                time.sleep(1)
-        past = read_track_file(sind_root / SIND_FILE, track_id="P1")[0].past
-        table = pd.DataFrame(past, columns=FEATURES).assign(
-            pedestrian="P1", intersection="Changchun"
-        )
-        url = f"http://127.0.0.1:{port}/invocations"
-        body = {"dataframe_split": table.to_dict(orient="split", index=False)}
-        status, text = _post(url, body)
-        assert status == 200, text
-        [answer] = json.loads(text)["predictions"]
-        default = json.loads((sind_run.folder / "default_method.json").read_text())["method"]
-        assert answer["method"] == default and len(answer["sets"]) == 48
-        assert (answer["level"], answer["fold"]) == (0.95, "validation")
-        assert answer["calibration"].startswith("calibrated to 0.95")
-        assert answer["new_intersection"] is False
+    assert status == 200, text
+    assert json.loads(text)["predictions"][0]["level"] == 0.9
 
-        # a new intersection over HTTP, raw sets asked explicitly
-        elsewhere = table.assign(intersection="Xian", method="baseline,raw_clusters", level="none")
-        status, text = _post(
-            url, {"dataframe_split": elsewhere.to_dict(orient="split", index=False)}
-        )
-        assert status == 200, text
-        answers = {a["method"]: a for a in json.loads(text)["predictions"]}
-        assert all(a["new_intersection"] and a["intersection"] == "Xian" for a in answers.values())
-        assert answers["baseline"]["status"] == "fallback_physics:no_own_intersection_history"
-        assert all(a["level"] is None for a in answers.values())
-        assert all(len(a["sets"]) == 48 for a in answers.values())
-        # a number as the level
-        status, text = _post(
-            url,
-            {"dataframe_split": table.assign(level=0.9).to_dict(orient="split", index=False)},
-        )
-        assert status == 200, text
-        assert json.loads(text)["predictions"][0]["level"] == 0.9
-
-        short = {"dataframe_split": table.iloc[:5].to_dict(orient="split", index=False)}
-        status, text = _post(url, short)
-        assert status == 400 and "need >= 50 samples, got 5" in text
-        status, _ = _post(url, body)
-        assert status == 200
-    finally:
-        os.killpg(server.pid, signal.SIGTERM)
-        server.wait(timeout=30)
+    short = {"dataframe_split": table.iloc[:5].to_dict(orient="split", index=False)}
+    status, text = _post(url, short)
+    assert status == 400 and "need >= 50 samples, got 5" in text
+    status, _ = _post(url, body)
+    assert status == 200
 
 
 def test_from_project_and_folder_give_the_runs_predictor(sind_run, predictor, sind_root) -> None:

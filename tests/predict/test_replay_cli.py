@@ -1,6 +1,6 @@
 """``ped-pipeline replay`` and the ``replay`` pipeline on a small run of the SinD sample in a fresh
-project: the latency table, its summary, the plotly figure (JSON, HTML) and the GIF of a short
-span, consistent with each other."""
+project (``sind_run``, conftest.py): the latency table, its summary, the plotly figure (JSON, HTML)
+and the GIF of a short span, consistent with each other."""
 
 from __future__ import annotations
 
@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import TINY_TRAIN
 from kedro_datasets.plotly import JSONDataset
 from PIL import Image
 
@@ -20,23 +19,11 @@ from ped_pipeline.predict.observed import OBSERVED
 from ped_pipeline.predict.replay import FILES, SHOWN_TIMES
 from ped_pipeline.trajectories import DT
 
-pytestmark = pytest.mark.integration  # a kedro run, the CLI
+# a kedro run (the sind_run fixture, conftest.py, shared by the files of the group), the CLI
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("sind_run")]
 
 SIND_FILE = Path("Changchun/changchun_pudong_507_009/Ped_smoothed_tracks.csv")
 SPAN = (10.0, 13.0)  # s: 3 s of the recording, two pedestrians walking
-
-
-@pytest.fixture(scope="module")
-def sind_project(new_project, run_kedro, sind_root: Path) -> Path:
-    """``kedro run --env=sind`` with a tiny encoder, 1 epoch, in a fresh project copy."""
-    project = new_project("replay")
-    run_kedro(
-        project,
-        "run",
-        "--env=sind",
-        f"--params=raw_dir={sind_root},train.max_epochs=1,{TINY_TRAIN}",
-    )
-    return project
 
 
 def expected_sets(tracks: pd.DataFrame, ticks: np.ndarray) -> np.ndarray:
@@ -50,10 +37,10 @@ def expected_sets(tracks: pd.DataFrame, ticks: np.ndarray) -> np.ndarray:
 
 
 def test_replay_writes_a_consistent_table_figure_html_and_gif(
-    sind_project: Path, sind_root: Path, tmp_path: Path
+    sind_run, sind_root: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "replay"
-    folder = sind_project / "data/sind/07_model_output/predictor"
+    folder = sind_run.folder
     result = subprocess.run(
         [sys.executable, "-m", "ped_pipeline", "replay", "--model", str(folder)]
         + ["--tracks", str(sind_root / SIND_FILE), "--from", str(SPAN[0]), "--to", str(SPAN[1])]
@@ -106,15 +93,15 @@ def test_replay_writes_a_consistent_table_figure_html_and_gif(
     assert gif.info["duration"] == 100
 
 
-def test_the_replay_pipeline_writes_its_datasets(sind_project: Path, run_kedro) -> None:
+def test_the_replay_pipeline_writes_its_datasets(sind_run, run_kedro) -> None:
     run_kedro(
-        sind_project,
+        sind_run.project,
         "run",
         "--env=sind",
         "--pipelines=replay",
         "--params=replay.span_s=2.0",
     )
-    folder = sind_project / "data/sind/08_reporting/replay"
+    folder = sind_run.project / "data/sind/08_reporting/replay"
     latency = pd.read_csv(folder / "replay_latency.csv")
     assert abs(len(latency) - 20) <= 1
     summary = json.loads((folder / "replay_summary.json").read_text())

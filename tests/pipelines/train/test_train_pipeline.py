@@ -242,6 +242,7 @@ def test_kedro_run_on_sind_logs_params_losses_model_and_curve(
 
 
 @pytest.mark.integration
+@pytest.mark.xdist_group("default_demo")  # the longest test: its own unit, started first
 def test_default_demo_run_beats_linear_interpolation(project_copy, run_kedro):
     """The default run's encoder stages on the default demo, with every default: on the validation
     chunks' hidden values the model beats linear interpolation, which beats the chunk mean."""
