@@ -91,9 +91,14 @@ INTEGRATION = "integration"
 # unit with an integration test; then the unit tests, which fill the gaps.
 HEAVIEST_FIRST = (
     "default_demo",  # the 60-epoch default demo: the longest single test
-    "sind_run",  # one kedro run --env=sind shared by three files, and mlflow models serve
+    "tests/test_stages.py",  # seven stage runs on SinD, one by one
     "tests/hooks/test_data_root.py",
+    "tests/scale/test_tune.py",
+    "tests/pipelines/data_processing/test_data_processing_pipeline.py",
+    "sind_run",  # one kedro run --env=sind shared by three files, and mlflow models serve
+    "tests/pipelines/train/test_train_pipeline.py",
     "small_demo_run",  # one small demo run shared by the metrics, viz and notebook tests
+    "tests/hooks/test_run_status_and_provenance.py",
 )
 
 
