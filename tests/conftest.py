@@ -96,6 +96,8 @@ HEAVIEST_FIRST = (
     "tests/scale/test_tune.py",
     "tests/pipelines/data_processing/test_data_processing_pipeline.py",
     "sind_run",  # one kedro run --env=sind shared by three files, and mlflow models serve
+    "tests/predict/test_ethucy_predictor.py",  # an ETH/UCY run through the predictor (~240 s loaded)
+    "tests/scale/test_nested_selection.py",  # nested selection on SinD (~80 s loaded)
     "tests/pipelines/train/test_train_pipeline.py",
     "small_demo_run",  # one small demo run shared by the metrics, viz and notebook tests
     "tests/hooks/test_run_status_and_provenance.py",
