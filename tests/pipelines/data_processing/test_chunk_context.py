@@ -77,7 +77,8 @@ def test_every_light_file_of_the_sample_joins_by_timestamp(
             expected = expected_states(lights, list(signals[arm]), rows["t0"].to_numpy())
             assert list(rows["signal_state"]) == list(expected), (recording, arm)
         assert (mine["signal_state"] != UNKNOWN).mean() > 0.9, recording
-    assert metrics["chunks"]["value"] == len(table)
+    # every chunk counted once in the signal metrics (the count itself is data_processing's)
+    assert sum(m["value"] for k, m in metrics.items() if k.startswith("signal_")) == len(table)
     assert sum(report["signal_state"].values()) == len(table)
 
 

@@ -209,8 +209,7 @@ def join_chunk_context(  # noqa: PLR0913, PLR0917 (a node: Kedro passes its inpu
         report["motion"],
         report["signal_unknown_by_reason"],
     )
-    metrics = {
-        "chunks": report["chunks"],
+    metrics = {  # the chunk count itself is data_processing_metrics' (each fact logged once)
         **{f"signal_{k}": v for k, v in report["signal_state"].items()},
         **{f"region_{k}": v for k, v in report["region"].items()},
         **{f"motion_{k}": v for k, v in report["motion"].items()},
