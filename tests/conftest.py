@@ -89,6 +89,20 @@ INTEGRATION = "integration"
 # units go out in this order: these first, heaviest first (their costs measured in
 # docs/testing.md), so that neither worker is left with a long one at the end; then every other
 # unit with an integration test; then the unit tests, which fill the gaps.
+# The public ETH/UCY raw files (Social-STGCNN's datasets/raw/all_data), named in the tests' synthetic
+# lines: none of their data enters the repository.
+ETHUCY_FILES = (
+    "biwi_eth",
+    "biwi_hotel",
+    "students001",
+    "students003",
+    "crowds_zara01",
+    "crowds_zara02",
+    "crowds_zara03",
+    "uni_examples",
+)
+
+
 HEAVIEST_FIRST = (
     "default_demo",  # the 60-epoch default demo: the longest single test
     "tests/test_stages.py",  # seven stage runs on SinD, one by one

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import ETHUCY_FILES
 
 from ped_pipeline.predict import PredictInputError, QuerySettings, from_raw, from_samples
 from ped_pipeline.predict.frame import frame_pedestrians
@@ -130,16 +131,6 @@ def test_a_frame_counts_a_full_past_by_the_runs_window() -> None:
 
 
 # ----------------------------------------------------------------- an ETH/UCY run's predictor
-ETHUCY_FILES = (
-    "biwi_eth",
-    "biwi_hotel",
-    "students001",
-    "students003",
-    "crowds_zara01",
-    "crowds_zara02",
-    "crowds_zara03",
-    "uni_examples",
-)
 
 
 def ethucy_lines(file_index: int, pedestrians: int = 24, rows: int = 40) -> str:

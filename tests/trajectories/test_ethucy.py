@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from conftest import ETHUCY_FILES
 
 from ped_pipeline.evaluation.displacement import (
     MEAN_OF_PLACES,
@@ -145,16 +146,6 @@ def test_a_wrong_frame_rate_is_named(frame_rate, message):
 
 
 # ------------------------------------------------------------------ leave-one-scene-out
-FILES = (
-    "biwi_eth",
-    "biwi_hotel",
-    "students001",
-    "students003",
-    "crowds_zara01",
-    "crowds_zara02",
-    "crowds_zara03",
-    "uni_examples",
-)
 
 
 def test_each_scene_is_tested_once_and_the_training_only_files_never():
@@ -165,7 +156,7 @@ def test_each_scene_is_tested_once_and_the_training_only_files_never():
             "track_id": f"all_data/{name}/{p}",
             "split": "validation" if p == 0 else "train",
         }
-        for name in FILES
+        for name in ETHUCY_FILES
         for p in range(3)
     ]
     track_split = pd.DataFrame(rows)

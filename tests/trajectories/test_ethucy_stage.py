@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import project_parameters
+from conftest import ETHUCY_FILES, project_parameters
 from kedro.io import DataCatalog, MemoryDataset
 from kedro.runner import SequentialRunner
 
@@ -24,16 +24,6 @@ from ped_pipeline.trajectories import (
 )
 from ped_pipeline.trajectories.context import CONTEXT_COLUMNS
 
-FILES = (
-    "biwi_eth",
-    "biwi_hotel",
-    "students001",
-    "students003",
-    "crowds_zara01",
-    "crowds_zara02",
-    "crowds_zara03",
-    "uni_examples",
-)
 # The environment's parameters as `kedro run --env=ethucy` resolves them (at import: reading them
 # imports MLflow, which starts a process once).
 PARAMS = project_parameters("ethucy", {})
@@ -49,7 +39,7 @@ def _files() -> dict[str, str]:
     """Four pedestrians per file, each walking straight at its own constant velocity for 24 rows
     (9.6 s): one instance each (rows 0–7 observed, 8–19 predicted)."""
     files = {}
-    for n, name in enumerate(FILES):
+    for n, name in enumerate(ETHUCY_FILES):
         lines = []
         for ped in range(1, 5):
             velocity = np.array([np.cos(ped + n), np.sin(ped + n)]) * (0.8 + 0.1 * ped)
