@@ -1,11 +1,13 @@
 """A frame in one call (``Predictor.predict_frame``) on the SinD sample: equal to the one-at-a-time
 path for every method, the encoder's batched forward equal to the single one, short pasts and
-deadlines answered with the calibrated physics box and flagged, the cache's bound."""
+deadlines answered with the calibrated physics box and flagged, the cache's bound; the live
+context in the answers and Mondrian λ by the pedestrian's group."""
 
 from __future__ import annotations
 
 import logging
 import threading
+from dataclasses import replace
 
 import mlflow  # noqa: F401 (project_parameters imports it; its first import runs `uname`)
 import numpy as np
@@ -171,3 +173,58 @@ def test_the_cache_keeps_its_byte_bound_and_serves_threads(sind_in_process):
     assert not errors
     assert 0 < cache.bytes <= cache.max_bytes
     assert cache.prepared(histories[-1], 48, options) is cache.prepared(histories[-1], 48, options)
+
+
+def test_live_signal_columns_reach_the_answers_context(predictor, sind_in_process):
+    frame = windows(sind_in_process.tracks, 3)
+    first, second, third = frame["pedestrian"].unique()
+    frame = frame.assign(signal_state=None, signal_age_s=np.nan)
+    frame.loc[frame["pedestrian"] == first, ["signal_state", "signal_age_s"]] = ["green", 3.5]
+    frame.loc[frame["pedestrian"] == second, "signal_state"] = 0  # SinD's code for red
+    for answers in (
+        predictor.predict_frame(frame, methods="physics", level=0.9),
+        predictor.predict(frame, methods="physics", level=0.9),
+    ):
+        context = {a.pedestrian: a.to_dict(with_sets=False)["context"] for a in answers}
+        assert (context[first]["signal_state"], context[first]["signal_age_s"]) == ("green", 3.5)
+        assert (context[second]["signal_state"], context[second]["signal_age_s"]) == ("red", None)
+        assert context[third]["signal_state"] == "unknown"
+        for who, past in frame.groupby("pedestrian"):
+            speed = np.hypot(*past[["vx", "vy"]].to_numpy()[-1])
+            expected = "walking" if speed >= 0.3 else "standing"  # context.standing_speed
+            assert context[who]["motion"] == expected
+    without = predictor.predict_frame(frame.drop(columns=["signal_state", "signal_age_s"]))
+    assert {a.context["signal_state"] for a in without} == {"unknown"}
+    bad = frame.assign(signal_state="blue")
+    with pytest.raises(PredictInputError, match=f"pedestrian {first}, last row: signal_state"):
+        predictor.predict_frame(bad)
+
+
+def test_mondrian_answers_scale_by_the_pedestrians_group(predictor, sind_in_process):
+    frame = windows(sind_in_process.tracks, 4).assign(signal_state="green")
+    steps = np.arange(1, 49)
+    groups = {"green/walking": (2.0, False), "green/standing": (3.0, True)}
+    table = pd.concat(
+        pd.DataFrame({"group": g, "method": "physics", "level": 0.9, "step": steps,
+                      "fold": "all", "n": 60, "rank": 55, "lambda": base + steps / 48,
+                      "fallback": fell_back})
+        for g, (base, fell_back) in groups.items()
+    )  # fmt: skip
+    mondrian = replace(
+        predictor, mondrian=table, mondrian_columns=("signal_state", "motion"), _lambda_cache={}
+    )
+    raw = {a.pedestrian: a for a in predictor.predict_frame(frame, methods="physics", level="none")}
+    seen = set()
+    for answer in mondrian.predict_frame(frame, methods="physics", level=0.9):
+        group = f"green/{answer.context['motion']}"
+        seen.add(group)
+        base, fell_back = groups[group]
+        assert f"Mondrian λ of context group {group}" in answer.calibration
+        assert ("too few" in answer.calibration) == fell_back
+        for got, unscaled in zip(answer.sets, raw[answer.pedestrian].sets, strict=True):
+            np.testing.assert_allclose(
+                got.zonotope.generators, (base + got.step / 48) * unscaled.zonotope.generators
+            )
+    assert seen == set(groups)  # both groups, the Mondrian λ and the fallback one
+    unseen = mondrian.predict_frame(frame.assign(signal_state="red"), methods="physics", level=0.9)
+    assert all("pooled λ: context group red/" in a.calibration for a in unseen)

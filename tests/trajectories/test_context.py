@@ -13,7 +13,9 @@ from ped_pipeline.trajectories.context import (
     crosswalk_signal,
     join_context,
     light_times,
+    live_context,
     recording_signals,
+    signal_state_name,
 )
 
 DT = 0.1001
@@ -268,3 +270,46 @@ def test_settings_name_the_bad_key():
         ContextSettings(standing_speed=0)
     with pytest.raises(ValueError, match=r"context.signals.X: arms \['Q'\]"):
         ContextSettings(signals={"X": {"Q": ("A",)}})
+
+
+def test_live_context_of_a_window_is_the_joined_context_of_its_chunk():
+    # Walk 1 s, stand 2.5 s: the window of rows 0 … 29 is the track so far (join_context's chunk
+    # ending at row 29); a window that stands throughout counts from its first sample (29 rows
+    # back: a lower bound, as the join's from a track's first sample).
+    speeds = np.r_[np.full(10, 1.0), np.zeros(25), np.full(5, 1.0)]
+    chunks = chunk_table(speeds, (0.0, 11.0), 18.5)
+    joined, _ = join_context(chunks, {"X": crosswalk_map()}, {}, ContextSettings())
+    rows = chunks[["x", "y", "vx", "vy", "ax", "ay"]].to_numpy()
+    standing = np.r_[np.repeat(rows[15:16], 15, axis=0), rows[15:30]]  # 30 rows, all standing
+    past = np.stack([rows[:30], standing])
+    live = live_context(
+        past,
+        np.array(["X", "X"], dtype=object),
+        np.array(["green", UNKNOWN], dtype=object),
+        np.array([4.0, np.nan]),
+        maps={"X": crosswalk_map()},
+        settings=ContextSettings(),
+        dt=DT,
+    )
+    at = joined.iloc[2]  # the chunk ending at row 29
+    for column in ("region", "crosswalk_arm", "motion"):
+        assert live[column][0] == at[column]
+    assert live["crosswalk_remaining_m"][0] == pytest.approx(at["crosswalk_remaining_m"])
+    np.testing.assert_allclose(live["time_standing_s"], [20 * DT, 29 * DT])
+    assert list(live["signal_state"]) == ["green", UNKNOWN]
+    np.testing.assert_allclose(live["signal_age_s"], [4.0, np.nan])
+
+
+@pytest.mark.parametrize(
+    ("given", "name"),
+    [("GREEN", "green"), (" red", "red"), (1, "green"), ("0", "red"), (3.0, "yellow"),
+     (None, UNKNOWN), (np.nan, UNKNOWN), ("unknown", UNKNOWN)],
+)  # fmt: skip
+def test_live_signal_states_by_name_or_sind_code(given, name):
+    assert signal_state_name(given) == name
+
+
+@pytest.mark.parametrize("given", ["blue", 2, "walk"])
+def test_an_unknown_signal_state_is_refused_with_the_choices(given):
+    with pytest.raises(ValueError, match="expected one of red, green, yellow, unknown"):
+        signal_state_name(given)

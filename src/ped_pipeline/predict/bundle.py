@@ -7,7 +7,8 @@ folder) and what :meth:`Predictor.from_folder` reads::
 
     predictor/
       manifest.json                 format version, SHA-256 of every file below (integrity stamp)
-      settings.json                 reachability, cluster, evaluation, embed, predict, ingest and chunking parameters, a_max
+      settings.json                 reachability, cluster, evaluation, embed, predict, ingest,
+                                    chunking, context and calibration parameters, a_max
       encoder.pt, normalisation.json   the encoder and its input normalisation (optional)
       raw_standardiser.json         the raw space's standardiser (optional)
       raw_index.ann/.json, transformer_index.ann/.json   the cluster stage's indexes (optional)
@@ -17,6 +18,7 @@ folder) and what :meth:`Predictor.from_folder` reads::
       history_embeddings.parquet    their embeddings (optional)
       regions.json                  the intersections' regions
       calibration.parquet           the λ table (optional: without it, answers are uncalibrated)
+      mondrian_calibration.parquet  λ per context group (optional: a run with calibration.mondrian)
       default_method.json           the run's default method: the smallest calibrated mean area at
                                     predict.level on its train + validation tracks, and the table
                                     it was chosen from (optional: older folders have none, and
@@ -52,7 +54,8 @@ class PredictorBundle:
     """The products and parameters of a run that inference needs (see the module docstring).
 
     ``parameters``: ``{"reachability": ..., "cluster": ..., "evaluation": ..., "embed": ...,
-    "predict": ..., "ingest": ..., "chunking": ..., "intersections": [...]}`` as the run had them;
+    "predict": ..., "ingest": ..., "chunking": ..., "context": ..., "calibration": ...,
+    "intersections": [...]}`` as the run had them;
     ``a_max``: the physics bound's acceleration as the run resolved it (``auto`` calibrated on the validation tracks);
     ``default_method``: ``{"method": name, "level": q, "table": [rows]}`` (the run's choice,
     ``predict.default_method.default_method_choice``), or None.
@@ -70,6 +73,7 @@ class PredictorBundle:
     history_embeddings: pd.DataFrame | None = None
     calibration: pd.DataFrame | None = None
     default_method: dict[str, Any] | None = None
+    mondrian_calibration: pd.DataFrame | None = None
 
 
 def write_bundle(bundle: PredictorBundle, folder: str | Path) -> Path:
@@ -96,6 +100,8 @@ def write_bundle(bundle: PredictorBundle, folder: str | Path) -> Path:
         bundle.history_embeddings.to_parquet(root / "history_embeddings.parquet", index=False)
     if bundle.calibration is not None:
         bundle.calibration.to_parquet(root / "calibration.parquet", index=False)
+    if bundle.mondrian_calibration is not None:
+        bundle.mondrian_calibration.to_parquet(root / "mondrian_calibration.parquet", index=False)
     if bundle.default_method is not None:
         (root / "default_method.json").write_text(
             json.dumps(bundle.default_method, indent=1, default=_plain)
@@ -141,6 +147,7 @@ def read_bundle(folder: str | Path) -> PredictorBundle:
         history_embeddings=optional("history_embeddings.parquet", pd.read_parquet),
         calibration=optional("calibration.parquet", pd.read_parquet),
         default_method=optional("default_method.json", lambda p: json.loads(p.read_text())),
+        mondrian_calibration=optional("mondrian_calibration.parquet", pd.read_parquet),
     )
 
 
@@ -165,6 +172,7 @@ def assemble_bundle(  # noqa: PLR0913 (one argument per product of the run)
     normalisation: dict | None = None,
     calibration: pd.DataFrame | None = None,
     default_method: dict[str, Any] | None = None,
+    mondrian_calibration: pd.DataFrame | None = None,
 ) -> PredictorBundle:
     """The bundle of a run: the history of its evaluation without cross-validation (train +
     validation tracks, ``engine.plan_folds``), labelled; the physics a_max resolved as the
@@ -172,7 +180,9 @@ def assemble_bundle(  # noqa: PLR0913 (one argument per product of the run)
     ``calibration``: the run's λ table; its ``fold: all`` rows (from every out-of-fold gauge of a
     cross-validation) or, without CV, its ``fold: validation`` rows (split conformal on the
     validation tracks) are kept; an empty table leaves the bundle uncalibrated.
-    ``default_method``: the run's choice (``predict.default_method``), kept as it is."""
+    ``default_method``: the run's choice (``predict.default_method``), kept as it is.
+    ``mondrian_calibration``: the run's λ per context group; its rows of the folds kept from the
+    λ table are kept (none: the predictor answers with the pooled λ)."""
     from ped_pipeline.selection.engine import plan_folds, resolve_a_max
     from ped_pipeline.selection.settings import ReachabilityConfig
 
@@ -186,9 +196,10 @@ def assemble_bundle(  # noqa: PLR0913 (one argument per product of the run)
     history = history.assign(label=history["chunk_id"].map(labels).fillna("unlabeled"))
     if embeddings is not None:
         embeddings = embeddings[embeddings["chunk_id"].isin(history["chunk_id"])]
-    if calibration is not None:
-        calibration = calibration[calibration["fold"].astype(str).isin(PREDICTOR_FOLDS)]
-        calibration = calibration.reset_index(drop=True) if len(calibration) else None
+    calibration, mondrian_calibration = (
+        None if table is None else _predictor_folds(table)
+        for table in (calibration, mondrian_calibration)
+    )
     return PredictorBundle(
         parameters=parameters,
         a_max=resolve_a_max(single, instances, calibration_tracks, config.options),
@@ -202,4 +213,13 @@ def assemble_bundle(  # noqa: PLR0913 (one argument per product of the run)
         history_embeddings=None if embeddings is None else embeddings.reset_index(drop=True),
         calibration=calibration,
         default_method=default_method,
+        mondrian_calibration=mondrian_calibration,
     )
+
+
+def _predictor_folds(table: pd.DataFrame) -> pd.DataFrame | None:
+    """The rows of a λ table a predictor applies (:data:`PREDICTOR_FOLDS`), None if it has none."""
+    if "fold" not in table.columns:
+        return None
+    kept = table[table["fold"].astype(str).isin(PREDICTOR_FOLDS)]
+    return kept.reset_index(drop=True) if len(kept) else None

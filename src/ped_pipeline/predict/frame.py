@@ -36,12 +36,14 @@ from ped_pipeline.trajectories import FEATURES, IngestSettings
 
 from .observed import (
     RAW_COLUMNS,
+    SIGNAL_COLUMNS,
     Observed,
     PredictInputError,
     _finite,
     _increasing,
     check_sample_times,
     from_raw,
+    live_signal,
     observed_features,
     samples_on_grid,
     window_of,
@@ -87,7 +89,7 @@ def frame_pedestrians(
     if missing:
         raise PredictInputError(
             f"frame: missing columns {', '.join(missing)}; a frame has {' '.join(FRAME_COLUMNS)} "
-            f"(+ optional {' '.join(FEATURES[2:])}, intersection)"
+            f"(+ optional {' '.join(FEATURES[2:])}, intersection, {' '.join(SIGNAL_COLUMNS)})"
         )
     if table.empty:
         return []
@@ -112,6 +114,7 @@ def frame_pedestrians(
         features = observed_features(
             values[order], settings, np.arange(len(order)) - np.repeat(bounds[:-1], lengths)
         )
+    signals = _live_signals(table, order, bounds, names)
     out = []
     for i, name in enumerate(names):  # one Observed per pedestrian
         rows = order[bounds[i] : bounds[i + 1]]
@@ -129,7 +132,32 @@ def frame_pedestrians(
         else:
             past = _short_past(values[rows], t[rows], samples, who, settings)
             out.append(FramePedestrian(Observed(name, past, where[i]), False))
+        if signals is not None:
+            state, age = signals[i]
+            out[-1] = replace(
+                out[-1], observed=replace(out[-1].observed, signal_state=state, signal_age_s=age)
+            )
     return out
+
+
+def _live_signals(
+    table: pd.DataFrame, order: np.ndarray, bounds: np.ndarray, names: Sequence[str]
+) -> list[tuple[str, float]] | None:
+    """Each pedestrian's live signal (state, age) from its last row (by ``t``) of the optional
+    ``signal_state`` / ``signal_age_s`` columns (:func:`~.observed.live_signal`); None when the
+    frame has neither."""
+    given = [c for c in SIGNAL_COLUMNS if c in table.columns]
+    if not given:
+        return None
+    last = order[bounds[1:] - 1]
+    columns = {c: table[c].to_numpy(dtype=object)[last] for c in given}
+    return [
+        live_signal(
+            *(columns[c][i] if c in columns else None for c in SIGNAL_COLUMNS),
+            f"pedestrian {name}, last row",
+        )
+        for i, name in enumerate(names)
+    ]
 
 
 def _codes(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -251,10 +279,18 @@ def box_answers(
     except PredictInputError:  # no physics λ at this level: the box as computed
         lambdas, calibration = {}, Calibration(None, None, UNCALIBRATED)
     outcome = Outcome(f"{FALLBACK_PHYSICS}:{flag}", flag, None, 0, 0, 0)
-    box = {name: lambdas[PHYSICS] for name in names} if PHYSICS in lambdas else {}
     return [
         predictor._answer_of(
-            observed, info, name, outcome, sets, ((), None), box, calibration, frame_flag=flag
+            observed,
+            info,
+            name,
+            outcome,
+            sets,
+            ((), None),
+            lambdas,
+            calibration,
+            frame_flag=flag,
+            calibrated_as=PHYSICS,
         )
         for name in names
     ]

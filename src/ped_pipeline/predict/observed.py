@@ -41,12 +41,15 @@ import pandas as pd
 from ped_pipeline.errors import UserError
 from ped_pipeline.selection.instances import CHUNK_LENGTH
 from ped_pipeline.trajectories import FEATURES, IngestSettings, ingest_recordings
+from ped_pipeline.trajectories.context import UNKNOWN, signal_state_name
 from ped_pipeline.trajectories.kinematics import causal_features
 
 logger = logging.getLogger(__name__)
 
 OBSERVED = CHUNK_LENGTH  # samples in a SinD run's observed chunk (5 s at 10 Hz)
 RAW_COLUMNS = ("x", "y", "t")
+# Optional live context of a query (the last row's values), unknown when absent (docs/predict.md).
+SIGNAL_COLUMNS = ("signal_state", "signal_age_s")
 # The samples route's time column (if any) may step this much (relative) off dt.
 DT_TOLERANCE = 0.1
 
@@ -104,11 +107,16 @@ class Observed:
         past: (W, 6) float (W: the run's observed window, 50 for SinD): x y vx vy ax ay at dt,
             oldest first, in the input's coordinates.
         intersection: where it walks (None: the predictor infers it from the position).
+        signal_state: the state of the pedestrian signal it faces, as observed live (``red``,
+            ``green``, ``yellow``; ``unknown`` when not given).
+        signal_age_s: seconds since that signal last changed (NaN: not given).
     """
 
     pedestrian: str
     past: np.ndarray
     intersection: str | None = None
+    signal_state: str = UNKNOWN
+    signal_age_s: float = math.nan
 
     @property
     def p0(self) -> np.ndarray:
@@ -466,4 +474,33 @@ def as_observed(
             )
         else:
             out.append(from_samples(rows, pedestrian, where, settings=settings))
+        out[-1] = with_live_signal(out[-1], rows)
     return out
+
+
+def with_live_signal(observed: Observed, rows: pd.DataFrame) -> Observed:
+    """``observed`` with the signal of its rows' optional ``signal_state`` / ``signal_age_s``
+    columns (:func:`live_signal` of the last row; absent: unknown)."""
+    if not any(c in rows.columns for c in SIGNAL_COLUMNS):
+        return observed
+    state, age = live_signal(
+        *(rows[c].iloc[-1] if c in rows.columns else None for c in SIGNAL_COLUMNS),
+        f"pedestrian {observed.pedestrian}, last row",
+    )
+    return replace(observed, signal_state=state, signal_age_s=age)
+
+
+def live_signal(state: Any, age: Any, who: str) -> tuple[str, float]:
+    """A query's signal state and age (s) as given (None / empty: unknown, NaN), checked."""
+    try:
+        name = signal_state_name(state)
+    except ValueError as error:
+        raise PredictInputError(f"{who}: {error}") from error
+    if age is None or (not isinstance(age, str) and pd.isna(age)) or age == "":
+        return name, math.nan
+    seconds = pd.to_numeric(pd.Series([age]), errors="coerce").iloc[0]
+    if not (math.isfinite(seconds) and seconds >= 0):
+        raise PredictInputError(
+            f"{who}: signal_age_s {age!r} is no time in s ≥ 0 (leave it empty when not known)"
+        )
+    return name, float(seconds)

@@ -28,7 +28,8 @@ from shapely.geometry import shape
 
 from ped_pipeline.encoder import Normaliser, TrajectoryEncoder, embed_raw_chunks
 from ped_pipeline.encoder.embed import EmbedSettings
-from ped_pipeline.evaluation.calibration import PREDICTOR_FOLDS
+from ped_pipeline.evaluation.calibration import PREDICTOR_FOLDS, CalibrationSettings
+from ped_pipeline.evaluation.context_coverage import GROUP, GROUP_SEPARATOR
 from ped_pipeline.evaluation.settings import EvaluationSettings
 from ped_pipeline.reachability import Zonotope
 from ped_pipeline.selection.clusters import (
@@ -48,6 +49,7 @@ from ped_pipeline.selection.oracle import UNAVAILABLE, label_chunk_values
 from ped_pipeline.selection.regions import Regions
 from ped_pipeline.selection.settings import LABELING, PHYSICS, ReachabilityConfig
 from ped_pipeline.trajectories import FEATURES
+from ped_pipeline.trajectories.context import UNKNOWN, ContextMap, ContextSettings, live_context
 
 from .bundle import PredictorBundle, read_bundle
 from .observed import Observed, PredictInputError, QuerySettings, as_observed
@@ -91,6 +93,11 @@ class Predictor:
             query's are derived alike; a folder that records none was made from the dataset's
             columns (``kinematics: dataset``). Also the query's observed window: the run's
             ``chunking.chunk_length`` rows at its dt (a folder that records none: 50).
+        context_settings, context_maps: how each pedestrian's live context is derived (the run's
+            ``context`` parameters; each intersection's regions), as the run's ``chunk_context``.
+        mondrian: the run's Mondrian λ table (``calibration.mondrian``: λ per context group,
+            ``mondrian_calibration``), or None: one pooled λ per method and step.
+        mondrian_columns: the context columns whose values make a Mondrian group.
     """
 
     context: FoldContext
@@ -110,6 +117,10 @@ class Predictor:
     default_recorded: bool = False
     default_choice: pd.DataFrame | None = None
     ingest: QuerySettings = field(default_factory=QuerySettings)
+    context_settings: ContextSettings = field(default_factory=ContextSettings)
+    context_maps: dict[str, ContextMap] = field(default_factory=dict)
+    mondrian: pd.DataFrame | None = None
+    mondrian_columns: tuple[str, ...] = ()
     _lambda_cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __deepcopy__(self, memo: dict) -> Predictor:
@@ -178,6 +189,12 @@ class Predictor:
             default_recorded=choice is not None,
             default_choice=None if choice is None else pd.DataFrame(choice["table"]),
             ingest=QuerySettings.of_run(params, config.options.dt),
+            context_settings=ContextSettings.from_params(params.get("context") or {}),
+            context_maps={name: ContextMap.from_geojson(c) for name, c in bundle.regions.items()},
+            mondrian=bundle.mondrian_calibration,
+            mondrian_columns=tuple(
+                CalibrationSettings.from_params(params.get("calibration") or {}).mondrian or ()
+            ),
         )
 
     @classmethod
@@ -318,11 +335,14 @@ class Predictor:
         lambdas: Mapping[str, np.ndarray],
         calibration: Calibration,
         frame_flag: str | None = None,
+        calibrated_as: str | None = None,
     ) -> MethodPrediction:
         """The answer from a computed outcome and its sets R_0 … R_S (the one builder of answers:
-        :meth:`predict` and the frame path alike): R_k scaled by λ_k, labelled."""
+        :meth:`predict` and the frame path alike): R_k scaled by λ_k of ``calibrated_as`` (default
+        the method; the physics box's answers: ``physics``), its context group's λ_k with
+        Mondrian calibration, labelled."""
         clusters, distance = assignment
-        scale = lambdas.get(name)
+        scale, calibration = self._scale(calibrated_as or name, info, lambdas, calibration)
         return MethodPrediction(
             pedestrian=obs.pedestrian,
             intersection=info.intersection,
@@ -342,7 +362,58 @@ class Predictor:
             fold=calibration.fold,
             new_intersection=not self.has_history(info.intersection),
             frame_flag=frame_flag,
+            context=None if info.context is None else dict(info.context),
         )
+
+    def _scale(
+        self,
+        name: str,
+        info: InstanceInfo,
+        lambdas: Mapping[str, np.ndarray],
+        calibration: Calibration,
+    ) -> tuple[np.ndarray | None, Calibration]:
+        """λ_1 … λ_S of method ``name`` for this pedestrian, and the calibration it answers with:
+        the pooled λ, or with a Mondrian table its context group's (the pooled where the group had
+        too few calibration gauges or none, which the label says)."""
+        pooled = lambdas.get(name)
+        if self.mondrian is None or pooled is None or calibration.level is None:
+            return pooled, calibration
+        group = self.context_group(info.context)
+        own = self._mondrian_at(calibration.level).get((group, name))
+        if own is None:
+            how = f"pooled λ: context group {group} has no calibration gauges"
+            return pooled, replace(calibration, label=f"{calibration.label}; {how}")
+        scale, fell_back = own
+        how = f"Mondrian λ of context group {group}" + (
+            " (the pooled λ: too few of its gauges)" if fell_back else ""
+        )
+        return scale, replace(calibration, label=f"{calibration.label}; {how}")
+
+    def context_group(self, context: Mapping[str, Any] | None) -> str:
+        """The Mondrian group label of a context (its ``mondrian_columns`` values joined as the
+        run's ``calibration_by_context`` labels them; a missing value is ``unknown``)."""
+        values = [] if context is None else [context.get(c) for c in self.mondrian_columns]
+        return GROUP_SEPARATOR.join(
+            UNKNOWN if v is None or (isinstance(v, float) and math.isnan(v)) else str(v)
+            for v in values or [UNKNOWN] * len(self.mondrian_columns)
+        )
+
+    def _mondrian_at(self, level: float) -> dict[tuple[str, str], tuple[np.ndarray, bool]]:
+        """(group, method) → (λ_1 … λ_S, whether any step fell back to the pooled λ) at ``level``
+        (read once per level, as :meth:`_lambdas_at`)."""
+        key = ("mondrian", level)
+        if key not in self._lambda_cache:
+            table = self.mondrian[self.mondrian["fold"].astype(str).isin(PREDICTOR_FOLDS)]
+            at = table[np.isclose(table["level"].to_numpy(dtype=float), level)]
+            self._lambda_cache[key] = {
+                (str(group), str(method)): (
+                    rows.sort_values("step")["lambda"].to_numpy(np.float64)[: self.steps],
+                    bool(rows["fallback"].any()),
+                )
+                for (group, method), rows in at.groupby([GROUP, "method"], sort=False)
+                if len(rows) >= self.steps
+            }
+        return self._lambda_cache[key]
 
     def predict_frame(
         self,
@@ -490,6 +561,16 @@ class Predictor:
         for name in (set(where) & set(self.region_shapes)) if labelled else ():
             at = np.flatnonzero(np.asarray(where) == name)
             labels[at] = label_chunk_values(past[at], padding[at], self.region_shapes[name])
+        columns = live_context(
+            past,
+            np.asarray(where, dtype=object),
+            np.array([o.signal_state for o in batch], dtype=object),
+            np.array([o.signal_age_s for o in batch], dtype=float),
+            maps=self.context_maps,
+            settings=self.context_settings,
+            dt=self.context.options.dt,
+        )
+        contexts = [dict(zip(columns, values, strict=True)) for values in zip(*columns.values())]
         return [
             InstanceInfo(
                 index=i,
@@ -503,6 +584,7 @@ class Predictor:
                 past=o.past,
                 label=str(labels[i]),
                 heading=float(heading(o.past)),
+                context={k: v.item() if hasattr(v, "item") else v for k, v in contexts[i].items()},
             )
             for i, o in enumerate(batch)
         ]

@@ -67,6 +67,9 @@ class MethodPrediction:
             calibrated physics box instead of the method's sets: ``short_past`` (less past than
             the observed window) or ``deadline`` (not reached by ``deadline_ms``); None: not
             flagged (docs/predict.md, "Frames").
+        context: the pedestrian's context at prediction time (region, crosswalk arm and the
+            distance to its far end, the live signal state and age, motion, time standing;
+            docs/predict.md, "Context"), or None where the predictor has none (older folders).
     """
 
     pedestrian: str
@@ -84,6 +87,7 @@ class MethodPrediction:
     fold: str | None = None
     new_intersection: bool = False
     frame_flag: str | None = None
+    context: dict[str, Any] | None = None
 
     def to_dict(self, with_sets: bool = True, vertices: bool = True) -> dict[str, Any]:
         """The JSON answer (docs/predict.md, "JSON answer"); ``vertices=False``: each set by its
@@ -109,6 +113,11 @@ class MethodPrediction:
         }
         if self.frame_flag is not None:  # answers without a flag keep their format
             out["frame_flag"] = self.frame_flag
+        if self.context is not None:  # unknown numbers as null (JSON has no NaN)
+            out["context"] = {
+                k: None if isinstance(v, float) and not math.isfinite(v) else v
+                for k, v in self.context.items()
+            }
         return out
 
 

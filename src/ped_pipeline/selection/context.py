@@ -25,7 +25,8 @@ class InstanceInfo:
     """What a selector may know about the pedestrian: ids, p₀, v₀, its observed chunk (50, 6),
     the oracle label of that chunk and its heading (last 5 rows; NaN if slower than 0.2 m/s).
     ``v0_sets``: the v₀ of the physics bound and of ``input_anchor: pedestrian``
-    (``reachability.v0``: measured or causal); None: ``v0``."""
+    (``reachability.v0``: measured or causal); None: ``v0``. ``context``: the chunk's context at
+    t₀ (the columns of ``chunk_context``, or the predictor's live context), None where unknown."""
 
     index: int
     instance_id: str
@@ -39,6 +40,7 @@ class InstanceInfo:
     label: str
     heading: float
     v0_sets: np.ndarray | None = None
+    context: Mapping[str, Any] | None = None
 
 
 def instance_infos(

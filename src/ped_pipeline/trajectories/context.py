@@ -352,6 +352,99 @@ def time_standing(chunks: pd.DataFrame, ends: pd.DataFrame, standing_speed: floa
     return ends["t"].to_numpy(dtype=float) - lookup.loc[key].to_numpy()
 
 
+def place_context(
+    xy: np.ndarray,
+    velocity: np.ndarray,
+    walking: np.ndarray,
+    intersection: np.ndarray,
+    *,
+    maps: Mapping[str, ContextMap],
+    settings: ContextSettings,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Region, crosswalk arm and distance along it to its far end at each p₀ (``xy``), from its
+    intersection's map (:meth:`ContextMap.locate`), and why the arm (so the signal) is unknown
+    (empty where it is known)."""
+    n = len(xy)
+    region = np.full(n, UNKNOWN, dtype=object)
+    arm = np.full(n, UNKNOWN, dtype=object)
+    remaining = np.full(n, np.nan)
+    why = np.full(n, "", dtype=object)
+    for name in pd.unique(intersection):
+        rows = np.flatnonzero(intersection == name)
+        if name not in maps:
+            why[rows] = "no map or regions for the intersection"
+            continue
+        region[rows], arm[rows], remaining[rows] = maps[name].locate(
+            xy[rows], velocity[rows], walking[rows], settings.facing_distance
+        )
+    why[(why == "") & (arm == UNKNOWN)] = "no crosswalk on or faced (context.facing_distance)"
+    return region, arm, remaining, why
+
+
+def window_time_standing(speeds: np.ndarray, dt: float, standing_speed: float) -> np.ndarray:
+    """Seconds standing at the end of each observed window (``speeds`` (B, W), oldest first):
+    since its last sample at ``standing_speed`` or faster, from the window's first sample when
+    none is (a lower bound, as :func:`time_standing` from a track's first sample); 0 walking."""
+    moving = speeds >= standing_speed
+    last = np.where(moving.any(axis=1), speeds.shape[1] - 1 - np.argmax(moving[:, ::-1], axis=1), 0)
+    return (speeds.shape[1] - 1 - last) * dt
+
+
+def live_context(  # noqa: PLR0913 (the pedestrians' parts of a context, by name)
+    past: np.ndarray,
+    intersection: np.ndarray,
+    signal_state: np.ndarray,
+    signal_age_s: np.ndarray,
+    *,
+    maps: Mapping[str, ContextMap],
+    settings: ContextSettings,
+    dt: float,
+) -> dict[str, np.ndarray]:
+    """The context of pedestrians at prediction time, as :func:`join_context` gives a chunk's
+    (its columns but the ids and t₀, as arrays), from each one's observed window ``past`` (B, W, ≥ 4:
+    x y vx vy …) and its intersection's map; the signal as the caller observes it (``unknown``
+    and NaN when not given). Time standing counts from the window's first sample at most."""
+    velocity = past[:, -1, 2:4]
+    speeds = np.hypot(past[:, :, 2], past[:, :, 3])
+    walking = speeds[:, -1] >= settings.standing_speed
+    region, arm, remaining, _ = place_context(
+        past[:, -1, :2], velocity, walking, intersection, maps=maps, settings=settings
+    )
+    return {
+        "region": region,
+        "crosswalk_arm": arm,
+        "crosswalk_remaining_m": remaining,
+        "signal_state": np.asarray(signal_state, dtype=object),
+        "signal_age_s": np.asarray(signal_age_s, dtype=float),
+        "motion": np.where(walking, "walking", "standing").astype(object),
+        "time_standing_s": np.where(
+            walking, 0.0, window_time_standing(speeds, dt, settings.standing_speed)
+        ),
+    }
+
+
+def signal_state_name(value: Any) -> str:
+    """A signal state as given live (a name, any case, or SinD's code 0 / 1 / 3; missing:
+    ``unknown``); a ValueError for anything else."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return UNKNOWN
+    if isinstance(value, str):
+        name = value.strip().lower()
+        if name in {*SIGNAL_STATES.values(), UNKNOWN}:
+            return name
+        try:
+            value = float(name)
+        except ValueError:
+            value = math.nan
+    code = float(value)
+    if code in SIGNAL_STATES:
+        return SIGNAL_STATES[int(code)]
+    raise ValueError(
+        f"signal_state {value!r}: expected one of {', '.join(SIGNAL_STATES.values())}, {UNKNOWN} "
+        f"or SinD's codes {', '.join(map(str, SIGNAL_STATES))}"
+    )
+
+
 def join_context(
     chunks: pd.DataFrame,
     maps: Mapping[str, ContextMap],
@@ -362,27 +455,21 @@ def join_context(
     every reason a signal is unknown."""
     ends = observed_ends(chunks)
     n = len(ends)
-    xy = ends[["x", "y"]].to_numpy(dtype=float)
     velocity = ends[["vx", "vy"]].to_numpy(dtype=float)
     walking = np.hypot(velocity[:, 0], velocity[:, 1]) >= settings.standing_speed
     t0 = ends["t"].to_numpy(dtype=float)
-    region = np.full(n, UNKNOWN, dtype=object)
-    arm = np.full(n, UNKNOWN, dtype=object)
-    remaining = np.full(n, np.nan)
     state = np.full(n, UNKNOWN, dtype=object)
     age = np.full(n, np.nan)
-    why = np.full(n, "", dtype=object)
     intersection = ends["intersection"].to_numpy(dtype=object)
     recording = ends["recording"].to_numpy(dtype=object)
-    for name in pd.unique(intersection):
-        rows = np.flatnonzero(intersection == name)
-        if name not in maps:
-            why[rows] = "no map or regions for the intersection"
-            continue
-        region[rows], arm[rows], remaining[rows] = maps[name].locate(
-            xy[rows], velocity[rows], walking[rows], settings.facing_distance
-        )
-    why[(why == "") & (arm == UNKNOWN)] = "no crosswalk on or faced (context.facing_distance)"
+    region, arm, remaining, why = place_context(
+        ends[["x", "y"]].to_numpy(dtype=float),
+        velocity,
+        walking,
+        intersection,
+        maps=maps,
+        settings=settings,
+    )
     for name in pd.unique(recording):
         rows = np.flatnonzero((recording == name) & (why == ""))
         if name not in signals:

@@ -20,7 +20,8 @@ from .pipeline import INPUT_NAME, OUTPUT_NAME, PREDICTOR, inference_pipeline
 # What a caller sends: x, y always; vx … ay for samples at 10 Hz, or t for raw positions; the
 # pedestrian id and intersection per row; method and level once per request; frame (true) or
 # deadline_ms once per request: the rows are a frame, every pedestrian from its last window
-# (docs/predict.md, "Frames"); answer (full | compact) once per request.
+# (docs/predict.md, "Frames"); answer (full | compact) once per request; the live signal the
+# pedestrian faces (its last row's), unknown when absent.
 SIGNATURE = ModelSignature(
     inputs=Schema(
         [
@@ -34,6 +35,8 @@ SIGNATURE = ModelSignature(
             ColSpec("boolean", "frame", required=False),
             ColSpec("double", "deadline_ms", required=False),
             ColSpec("string", "answer", required=False),  # full | compact (no vertices)
+            ColSpec(AnyType(), "signal_state", required=False),  # red | green | yellow | 0 | 1 | 3
+            ColSpec("double", "signal_age_s", required=False),
         ]
     )
 )

@@ -86,6 +86,7 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
     encoder_normalisation: dict,
     calibration: pd.DataFrame,
     default_method: dict,
+    mondrian_calibration: pd.DataFrame,
     reachability: dict,
     cluster: dict,
     evaluation: dict,
@@ -95,11 +96,15 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
     chunking: dict,
     intersections: dict | None,
     dt: float,
+    context: dict,
+    calibration_params: dict,
 ) -> PredictorBundle:
     """What inference needs from this run (``predict.bundle.assemble_bundle``), saved as the
     predictor folder, with the parameters it was made with (reachability's ``options.dt``: the
     data's ``dt``; ``chunking``: the observed window a query must fill) and the default method
-    (:func:`choose_default`)."""
+    (:func:`choose_default`); ``context`` and ``calibration_params``: how the live context of a
+    query is derived and, with ``calibration.mondrian``, its group (``mondrian_calibration``: λ
+    per group, empty without it)."""
     parameters = {
         "reachability": with_dt(reachability, dt),
         "cluster": cluster,
@@ -108,6 +113,8 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
         "predict": predict,
         "ingest": ingest,  # the query's features are derived as the chunks' were
         "chunking": chunking,  # chunk_length: the query's observed window (rows at dt)
+        "context": context,  # the query's live context is derived as chunk_context
+        "calibration": calibration_params,  # mondrian: the columns of a query's group
         "intersections": sorted(intersections or {}),
     }
     resources = method_resources
@@ -127,6 +134,7 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
         normalisation=encoder_normalisation,
         calibration=calibration,
         default_method=default_method,
+        mondrian_calibration=mondrian_calibration if len(mondrian_calibration) else None,
     )
     logger.info(
         "predictor: %d history chunks of %d intersections, a_max %.3f m/s², %s, default %s",

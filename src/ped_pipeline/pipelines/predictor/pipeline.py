@@ -31,6 +31,7 @@ def create_pipeline(**kwargs) -> Pipeline:
                         "encoder_normalisation",
                         "calibration",
                         "default_method",
+                        "mondrian_calibration",
                     )
                 }
                 | {
@@ -45,8 +46,10 @@ def create_pipeline(**kwargs) -> Pipeline:
                         "chunking",
                         "intersections",
                         "dt",
+                        "context",
                     )
-                },
+                }
+                | {"calibration_params": "params:calibration"},
                 outputs=PREDICTOR,
                 name="assemble_predictor_node",
             ),
