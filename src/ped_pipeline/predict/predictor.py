@@ -356,7 +356,7 @@ class Predictor:
             level=calibration.level,
             calibration=calibration.label,
             sets=tuple(
-                StepSet(k, k * self.context.options.dt, z, 1.0 if scale is None else scale[k - 1])
+                StepSet(k, k * self.context.options.dt, _scaled(z, scale, k))
                 for k, z in enumerate(sets[1 : self.steps + 1], start=1)
             ),
             fold=calibration.fold,
@@ -657,6 +657,13 @@ def _level_value(level: Any) -> float:
             f'level={level!r} must be a number in (0, 1), e.g. 0.99, or "none" for raw sets'
         )
     return value
+
+
+def _scaled(zonotope: Zonotope, lambdas: np.ndarray | None, k: int) -> Zonotope:
+    """R_k scaled by λ_k about its centre (∞: the whole plane, reported as such by the caller)."""
+    if lambdas is None:
+        return zonotope
+    return Zonotope._trusted(zonotope.center, lambdas[k - 1] * zonotope.generators)
 
 
 def _distance_to_box(point: np.ndarray, box: np.ndarray) -> float:

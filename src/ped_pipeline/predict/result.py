@@ -3,7 +3,6 @@ they were chosen (docs/predict.md, "JSON answer")."""
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -26,21 +25,11 @@ NO_CALIBRATION_TABLE = "uncalibrated: this run has no calibration table"
 
 @dataclass(frozen=True)
 class StepSet:
-    """R_k: the zonotope k steps (t = k·dt s) after the last observed sample: ``unscaled``, the
-    set as computed, scaled by ``scale`` (λ_k) about its centre. The scaled set is built when first
-    read (:attr:`zonotope`); :func:`answers_as_dicts` scales a whole answer's sets at once."""
+    """R_k: the zonotope k steps (t = k·dt s) after the last observed sample."""
 
     step: int
     t: float
-    unscaled: Zonotope
-    scale: float = 1.0
-
-    @functools.cached_property
-    def zonotope(self) -> Zonotope:
-        """R_k, scaled (∞: the whole plane, reported as such by the caller)."""
-        if self.scale == 1.0:
-            return self.unscaled
-        return Zonotope._trusted(self.unscaled.center, self.scale * self.unscaled.generators)
+    zonotope: Zonotope
 
     @property
     def vertices(self) -> np.ndarray:
@@ -140,17 +129,13 @@ def answers_as_dicts(
     ``center``, ``generators``, ``vertices`` and its exact ``area``; ``vertices=False`` (the
     compact answer): no vertices, and the generators are the set's distinct directions (parallel
     ones summed: the same zonotope in a few columns, the vertices follow from them)."""
-    steps = [s for a in answers for s in a.sets]
-    centers, generators = stack_2d([s.unscaled for s in steps])
-    counts = np.array([s.unscaled.n_generators for s in steps], dtype=np.int64)
-    real = np.arange(generators.shape[2]) < counts[:, None, None]  # not the padding
-    scales = np.array([s.scale for s in steps], dtype=np.float64)[:, None, None]
-    generators = np.where(real, scales * generators, 0.0)  # R_k = λ_k · the set, as StepSet's
+    zonotopes = [s.zonotope for a in answers for s in a.sets]
+    centers, generators = stack_2d(zonotopes)
     areas = area_2d(generators).tolist()
-    outlines = vertices_2d(centers, generators) if vertices and steps else None
+    outlines = vertices_2d(centers, generators) if vertices and zonotopes else None
     if not vertices:  # the set's distinct directions: parallel generators summed, zeros left out
-        merged, distinct = sorted_directions_batch(generators)
-        directions = [merged[i, :, :n].tolist() for i, n in enumerate(distinct.tolist())]
+        merged, counts = sorted_directions_batch(generators)
+        directions = [merged[i, :, :n].tolist() for i, n in enumerate(counts.tolist())]
     out, at = [], 0
     for answer in answers:
         entry = answer.to_dict(with_sets=False)
@@ -159,10 +144,8 @@ def answers_as_dicts(
             step = {
                 "step": s.step,
                 "t": s.t,
-                "center": centers[at].tolist(),
-                "generators": generators[at, :, : counts[at]].tolist()
-                if vertices
-                else directions[at],
+                "center": s.zonotope.center.tolist(),
+                "generators": s.zonotope.generators.tolist() if vertices else directions[at],
             }
             if outlines is not None:
                 step["vertices"] = outlines[at].tolist()
