@@ -62,10 +62,10 @@ def causal_slope(
     out = np.zeros_like(values)
     index = np.arange(len(values))
     for lag in range(1, window):
-        used = weights[:, lag] != 0
         # Differences from the newest sample: the weights sum to 0, so a constant gives exactly 0.
-        source = index[used] - lag
-        out[used] += weights[used, lag, None] * (values[source] - values[used])
+        # A lag a row does not use has weight 0 (its source clipped to row 0: any finite value).
+        source = np.maximum(index - lag, 0)
+        out += weights[:, lag, None] * (values[source] - values)
     return out
 
 
