@@ -195,6 +195,14 @@ def markdown(report: list[dict]) -> str:
                 )
             )
             lines.append(f"| {r['method']} | {r['level']:g} | {r['n']} | {ratio} | {cover} |")
+        chosen = [r for r in facts.get("default_method_table", []) if r.get("default")]
+        for r in chosen:  # the predictor stage's rule, on the train + validation tracks
+            lines.append(
+                f"\ndefault method (inner CV on the train + validation tracks, n = {r['n']}): "
+                f"**{r['method']}**, "
+                f"{interval(r['ratio_to_box'], r['ratio_low'], r['ratio_high'])} × the box at "
+                f"{r['level']:g} there"
+            )
     return "\n".join(lines) + "\n"
 
 
