@@ -9,6 +9,14 @@ evaluation:
     heading_tolerance: null  # null (paper) | rad: chunk heading within this of the pedestrian's
     raw_space: standardised  # standardised (cluster stage) | raw_units (paper); fitted per fold in CV
     overrides: {}            # per method, e.g. {transformer_clusters: {n_clusters: 2}}
+  context_clusters:          # context_clusters: a cluster space within the pedestrian's context group (docs/selection.md)
+    keys:                    # the key (chunk_context columns at t0), then each coarser key; after the last: the plain cluster method
+      - [signal_state, region, motion]
+      - [signal_state, motion]
+      - [motion]
+    space: transformer       # transformer: transformer_clusters' space and settings | raw: raw_clusters'
+    min_history: 20          # fewer chunks selected under a key: the next, coarser key
+    match_unknown: false     # false: a key holding an unknown value of the pedestrian is skipped | true: unknown matches unknown
   cv:
     retrain_encoder: false   # true: a new encoder per CV fold on its history (slow); false: reuse, reported
   table_i:

@@ -1,6 +1,7 @@
 """The method table of a run, from the stage products and parameters: the built-in selectors and
 the cluster methods served by the cluster stage's indexes and the embeddings (no CV) or by spaces
-fitted per fold (CV; the one encoder reused unless ``evaluation.cv.retrain_encoder``)."""
+fitted per fold (CV; the one encoder reused unless ``evaluation.cv.retrain_encoder``), and
+``context_clusters`` with the run's ``chunk_context``."""
 
 from __future__ import annotations
 
@@ -14,9 +15,11 @@ import pandas as pd
 from ped_pipeline.clustering import ClusterIndex
 from ped_pipeline.selection.clusters import cluster_resources
 from ped_pipeline.selection.context import Method
+from ped_pipeline.selection.context_clusters import context_resources
 from ped_pipeline.selection.engine import plan_folds
 from ped_pipeline.selection.methods import methods
 from ped_pipeline.selection.settings import (
+    CONTEXT,
     RAW,
     TRANSFORMER,
     ReachabilitySettings,
@@ -33,7 +36,8 @@ logger = logging.getLogger(__name__)
 class ClusterProducts:
     """What the cluster methods need from the earlier stages: ``embeddings``, the cluster stage's
     ``raw_feature_standardiser`` and indexes, and the ``cluster`` / ``train`` parameters (to fit
-    spaces and encoders per fold), with the evaluation's settings."""
+    spaces and encoders per fold), with the evaluation's settings; ``chunk_context`` (each
+    chunk's context at its t₀, for ``context_clusters``; None: every context unknown)."""
 
     embeddings: pd.DataFrame | None
     raw_feature_standardiser: Mapping[str, Any] | None
@@ -42,6 +46,7 @@ class ClusterProducts:
     cluster_params: Mapping[str, Any]
     train_params: Mapping[str, Any]
     evaluation: EvaluationSettings
+    chunk_context: pd.DataFrame | None = None
 
 
 def method_table(
@@ -55,7 +60,7 @@ def method_table(
 
     Without a cluster method in ``settings.methods`` the cluster products are not read at all.
     """
-    if not set(settings.methods) & {RAW, TRANSFORMER}:
+    if not set(settings.methods) & {RAW, TRANSFORMER, CONTEXT}:
         return methods()
     fold_history, fold_embeddings = {}, None
     if products.evaluation.retrain_encoder and settings.cv_folds is not None:
@@ -76,7 +81,10 @@ def method_table(
         fold_embeddings=fold_embeddings,
     )
     logger.info("cluster methods: encoder %s", resources.encoder_mode)
-    return methods(resources)
+    context = context_resources(
+        resources, products.evaluation.context_clusters, products.chunk_context
+    )
+    return methods(resources, context)
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ from pydantic import Field
 
 from ped_pipeline.parameter_model import section
 from ped_pipeline.selection.clusters import ClusterMethodsSettings
+from ped_pipeline.selection.context_clusters import ContextClusterSettings
 
 from .table_i import OUTLIER_AREA, REFERENCE_METHOD, TABLE_I_LABELS
 
@@ -87,6 +88,7 @@ class EvaluationSettings:
         str, Field(description="name of this configuration in figures and summaries")
     ] = "defaults"
     cluster_methods: ClusterMethodsSettings = field(default_factory=ClusterMethodsSettings)
+    context_clusters: ContextClusterSettings = field(default_factory=ContextClusterSettings)
     cv: CrossValidationSettings = field(default_factory=CrossValidationSettings)
     table_i: TableISettings = field(default_factory=TableISettings)
     figures: FigureSettings = field(default_factory=FigureSettings)

@@ -54,7 +54,7 @@ from ped_pipeline.trajectories import FEATURES, track_of
 from .baseline import passes_through
 from .context import FoldContext, InstanceInfo, Method
 from .fallback import Selection
-from .history import heading, wrap_angle
+from .history import HistoryBank, heading, wrap_angle
 from .settings import RAW, TRANSFORMER
 
 logger = logging.getLogger(__name__)
@@ -495,7 +495,15 @@ def select_cluster(method: str, info: InstanceInfo, ctx: FoldContext) -> Selecti
     index = np.unique(index.astype(np.int64))
     if len(index) == 0:
         return Selection.none(NO_DATA)
-    bank = ctx.bank
+    return finish_selection(state, info, ctx.bank, index)
+
+
+def finish_selection(
+    state: MethodState, info: InstanceInfo, bank: HistoryBank, index: np.ndarray
+) -> Selection:
+    """Chosen bank positions → the method's selection: the location and heading filters and the
+    rotation of its settings (``filtered_out`` when the filters leave none)."""
+    settings = state.settings
     if settings.location_filter is not None:
         own = index[bank.intersection[index] == info.intersection]
         zone = Zonotope(info.p0, np.asarray(settings.location_filter, dtype=np.float64))

@@ -3,7 +3,8 @@
 A method's selection either names history chunks or says why it has none (a *reason*:
 ``no_data``, ``unavailable``, ``no_continuation`` …). The chain, first step that yields sets:
 
-1. the method's own chunks → status ``ok``;
+1. the method's own chunks → status ``ok`` (``fallback_coarser:<step>`` where the method served
+   them from a coarser step of its own chain, e.g. ``context_clusters``' keys);
 2. all history chunks of the pedestrian's own intersection → ``fallback_history:<reason>``;
 3. the physics bound → ``fallback_physics:<reason>``.
 
@@ -29,6 +30,8 @@ from .history import HistoryBank, rotate_about_start
 OK = "ok"
 FALLBACK_HISTORY = "fallback_history"
 FALLBACK_PHYSICS = "fallback_physics"
+# The method's own chunks, from a coarser step of its own chain (``Selection.coarser``).
+FALLBACK_COARSER = "fallback_coarser"
 # The bank holds no chunk of the pedestrian's intersection (e.g. ``cv_by: intersection``), so a
 # method that selects only own-intersection chunks cannot serve (the methods and ``frame:
 # absolute`` report it).
@@ -40,11 +43,14 @@ class Selection:
     """What a method chose: positions in the fold's history bank, or the reason it chose none.
 
     ``rotation``: optional angle per selected chunk (rad), applied about the chunk's row 0.
+    ``coarser``: (step, reason) where the chunks come from a coarser step of the method's own
+    chain (status ``fallback_coarser:<step>``, the reason its first step did not serve).
     """
 
     index: np.ndarray | None = None
     reason: str | None = None
     rotation: np.ndarray | None = None
+    coarser: tuple[str, str] | None = None
 
     @classmethod
     def none(cls, reason: str) -> Selection:
@@ -124,6 +130,10 @@ def run_chain(
                 history = rotate_about_start(history, rotation)
             result, reason = _try(reach, history)
             if result is not None:
+                if selection.coarser is not None:
+                    step, why = selection.coarser
+                    status = f"{FALLBACK_COARSER}:{step}"
+                    return Outcome(status, why, result, k_selected, len(history), dropped)
                 return Outcome(OK, None, result, k_selected, len(history), dropped)
     history, _ = bank.history(bank.of_intersection(intersection), mode)
     if len(history):

@@ -3,7 +3,9 @@ to the engine (``engine.run_methods``). Physics is the engine's own (no history,
 
 Built in: ``baseline`` (history through X₀ around p₀), ``labeling`` (the oracle's label, location
 and heading filter), ``all_history`` (every chunk of the intersection); the cluster methods
-``raw_clusters`` and ``transformer_clusters`` come from :class:`~.clusters.ClusterResources`.
+``raw_clusters`` and ``transformer_clusters`` come from :class:`~.clusters.ClusterResources`,
+``context_clusters`` (one of their spaces within the pedestrian's context group) from
+:class:`~.context_clusters.ContextResources`.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 from .baseline import baseline_candidates
 from .clusters import ClusterResources, cluster_methods
 from .context import FoldContext, InstanceInfo, Method
+from .context_clusters import ContextResources, context_methods, context_resources
 from .fallback import NO_OWN_HISTORY, Selection
 from .oracle import UNAVAILABLE, labeling_candidates
 from .settings import LABELING
@@ -49,12 +52,18 @@ def select_all_history(info: InstanceInfo, ctx: FoldContext) -> Selection:
     return Selection(index) if len(index) else _nothing(info, ctx)
 
 
-def methods(resources: ClusterResources | None = None) -> dict[str, Method]:
+def methods(
+    resources: ClusterResources | None = None, context: ContextResources | None = None
+) -> dict[str, Method]:
     """Every method of ``settings.METHOD_NAMES``. Without ``resources``, the cluster methods fit
-    the raw space on each fold's bank with the paper's cluster settings (no transformer space)."""
+    the raw space on each fold's bank with the paper's cluster settings (no transformer space);
+    without ``context``, ``context_clusters`` has its default settings and no context table
+    (every context unknown: the plain transformer_clusters)."""
+    resources = resources or ClusterResources()
     return {
         "baseline": Method(select_baseline),
         LABELING: Method(select_labeling),
         "all_history": Method(select_all_history),
-        **cluster_methods(resources or ClusterResources()),
+        **cluster_methods(resources),
+        **context_methods(context or context_resources(resources, None, None)),
     }

@@ -21,8 +21,9 @@ PHYSICS = "physics"
 LABELING = "labeling"  # the one method that needs the oracle label of the observed chunk
 RAW = "raw_clusters"
 TRANSFORMER = "transformer_clusters"
+CONTEXT = "context_clusters"  # the cluster space restricted to the pedestrian's context group
 # Every selection method a method table can hold (``selection.methods.methods``), besides physics.
-METHOD_NAMES = ("baseline", LABELING, "all_history", RAW, TRANSFORMER)
+METHOD_NAMES = ("baseline", LABELING, "all_history", RAW, TRANSFORMER, CONTEXT)
 INPUT_ANCHORS = ("history", "pedestrian")
 CV_BY = ("track", "intersection")  # reachability.cv_by: what a cross-validation fold leaves out
 # Where the per-instance map runs: the local process pool or Ray tasks (docs/scale.md).
@@ -35,6 +36,7 @@ METHOD_LABELS = {
     "all_history": "All history",
     RAW: "Non-encoded",
     TRANSFORMER: "Transformer",
+    CONTEXT: "Context clusters",
     PHYSICS: "Physics bound",
 }
 

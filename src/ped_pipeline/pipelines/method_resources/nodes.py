@@ -25,10 +25,11 @@ def assemble_method_resources(  # noqa: PLR0913, PLR0917 (a Kedro node: one argu
     train: dict,
     evaluation: dict,
     dt: float,
+    chunk_context: pd.DataFrame | None = None,
 ) -> MethodResources:
     """The ``reachability`` and ``evaluation`` settings (parsed here, once per run; ``dt``, the
     data's sample period, is reachability's ``options.dt``), the history bank and the cluster
-    products (docs/evaluation.md)."""
+    products with ``chunk_context`` (docs/evaluation.md)."""
     evaluation_settings = EvaluationSettings.from_params(evaluation)
     return MethodResources(
         settings=ReachabilitySettings.from_params(with_dt(reachability, dt)),
@@ -45,5 +46,6 @@ def assemble_method_resources(  # noqa: PLR0913, PLR0917 (a Kedro node: one argu
             cluster,
             train,
             evaluation_settings,
+            chunk_context,
         ),
     )

@@ -1,4 +1,5 @@
-"""method_resources: reachability_instances, the history bank and the cluster products →
+"""method_resources: reachability_instances, the history bank, the cluster products and
+``chunk_context`` →
 ``method_resources`` (memory only). The registry adds it, in the reachability namespace, to every
 pipeline whose nodes read it (reachability, evaluation, tianjin_scenarios, predictor), so each
 still runs alone."""
@@ -26,6 +27,7 @@ def create_pipeline(**kwargs) -> Pipeline:
                         "raw_feature_standardiser",
                         "raw_cluster_index",
                         "transformer_cluster_index",
+                        "chunk_context",
                     )
                 }
                 | {
