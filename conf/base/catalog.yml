@@ -197,6 +197,13 @@ method_resources:
     kedro-viz:
       layer: model_output
 
+method_resources_without_context:   # the same before the chunks' context is added (its own node)
+  type: kedro.io.MemoryDataset
+  copy_mode: assign
+  metadata:
+    kedro-viz:
+      layer: model_output
+
 reachable_sets:
   type: ped_pipeline.datasets.atomic.ParquetDataset
   filepath: ${globals:data_root}/07_model_output/reachable_sets.parquet

@@ -46,7 +46,12 @@ from ped_pipeline.selection.history import HistoryBank, heading
 from ped_pipeline.selection.methods import methods as method_table
 from ped_pipeline.selection.oracle import UNAVAILABLE, label_chunk_values
 from ped_pipeline.selection.regions import Regions
-from ped_pipeline.selection.settings import LABELING, PHYSICS, ReachabilityConfig
+from ped_pipeline.selection.settings import (
+    LABELING,
+    LIVE_CONTEXT_METHODS,
+    PHYSICS,
+    ReachabilityConfig,
+)
 from ped_pipeline.trajectories import FEATURES
 
 from .bundle import PredictorBundle, read_bundle
@@ -143,7 +148,11 @@ class Predictor:
             track_split=None,
             cv_folds=None,
         )
-        table = method_table(resources)
+        table = {  # the methods a query can serve: none that needs live context (not given yet)
+            name: method
+            for name, method in method_table(resources).items()
+            if name not in LIVE_CONTEXT_METHODS
+        }
         selection = replace(config.selection, progress=False, n_jobs=1)
         context = prepare_fold(
             FoldContext(fold=0, bank=bank, settings=selection, options=config.options), table

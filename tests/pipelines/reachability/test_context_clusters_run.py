@@ -10,7 +10,10 @@ import pytest
 from conftest import PROJECT_ROOT, project_parameters
 
 from ped_pipeline.pipelines.data_processing.nodes import join_chunk_context
-from ped_pipeline.pipelines.method_resources.nodes import assemble_method_resources
+from ped_pipeline.pipelines.method_resources.nodes import (
+    add_chunk_context,
+    assemble_method_resources,
+)
 from ped_pipeline.pipelines.reachability.nodes import (
     build_reachability_instances,
     calibrate_methods,
@@ -39,7 +42,7 @@ def context_run(sind_in_process, sind_root):
         )
     reachability = {**params["reachability"], "methods": METHODS, "n_jobs": 1, "progress": False}
     evaluation = {**params["evaluation"], "context_clusters": {"space": "raw", "min_history": 10}}
-    resources = assemble_method_resources(
+    without_context = assemble_method_resources(
         build_reachability_instances(sind_in_process.tracks, reachability["steps"]),
         sind_in_process.chunks,
         sind_in_process.track_split,
@@ -53,8 +56,8 @@ def context_run(sind_in_process, sind_root):
         params["train"],
         evaluation,
         params["dt"],
-        chunk_context,
     )
+    resources = add_chunk_context(without_context, chunk_context)
     sets = compute_reachable_sets(resources)
     calibration_sets = compute_calibration_sets(resources)
     summary = calibrate_methods(sets, calibration_sets, params["calibration"], resources)[1]

@@ -1,7 +1,9 @@
-"""Nodes of the method_resources pipeline: the run's settings parsed once, with the history bank
-and the cluster products, into one ``MethodResources``."""
+"""Nodes of the method_resources pipeline: the run's settings parsed once, with the history bank,
+the cluster products and the chunks' context, into one ``MethodResources``."""
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import pandas as pd
 
@@ -25,11 +27,10 @@ def assemble_method_resources(  # noqa: PLR0913, PLR0917 (a Kedro node: one argu
     train: dict,
     evaluation: dict,
     dt: float,
-    chunk_context: pd.DataFrame | None = None,
 ) -> MethodResources:
     """The ``reachability`` and ``evaluation`` settings (parsed here, once per run; ``dt``, the
     data's sample period, is reachability's ``options.dt``), the history bank and the cluster
-    products with ``chunk_context`` (docs/evaluation.md)."""
+    products (docs/evaluation.md); ``chunk_context`` is added by :func:`add_chunk_context`."""
     evaluation_settings = EvaluationSettings.from_params(evaluation)
     return MethodResources(
         settings=ReachabilitySettings.from_params(with_dt(reachability, dt)),
@@ -46,6 +47,14 @@ def assemble_method_resources(  # noqa: PLR0913, PLR0917 (a Kedro node: one argu
             cluster,
             train,
             evaluation_settings,
-            chunk_context,
         ),
     )
+
+
+def add_chunk_context(
+    method_resources: MethodResources, chunk_context: pd.DataFrame
+) -> MethodResources:
+    """``method_resources`` with every chunk's context at its t₀ (``chunk_context``, for
+    ``context_clusters``; a node of its own, so no node takes more than eight data inputs)."""
+    products = replace(method_resources.products, chunk_context=chunk_context)
+    return replace(method_resources, products=products)

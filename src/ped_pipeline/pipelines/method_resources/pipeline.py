@@ -6,9 +6,10 @@ still runs alone."""
 
 from kedro.pipeline import Node, Pipeline
 
-from .nodes import assemble_method_resources
+from .nodes import add_chunk_context, assemble_method_resources
 
 METHOD_RESOURCES = "method_resources"
+WITHOUT_CONTEXT = "method_resources_without_context"
 
 
 def create_pipeline(**kwargs) -> Pipeline:
@@ -27,15 +28,20 @@ def create_pipeline(**kwargs) -> Pipeline:
                         "raw_feature_standardiser",
                         "raw_cluster_index",
                         "transformer_cluster_index",
-                        "chunk_context",
                     )
                 }
                 | {
                     name: f"params:{name}"
                     for name in ("reachability", "cluster", "train", "evaluation", "dt")
                 },
-                outputs=METHOD_RESOURCES,
+                outputs=WITHOUT_CONTEXT,
                 name="assemble_method_resources_node",
-            )
+            ),
+            Node(
+                add_chunk_context,
+                inputs=[WITHOUT_CONTEXT, "chunk_context"],
+                outputs=METHOD_RESOURCES,
+                name="add_chunk_context_node",
+            ),
         ]
     )

@@ -19,7 +19,7 @@ from ped_pipeline.predict.default_method import choose_default_method
 from ped_pipeline.predict.predictor import Predictor
 from ped_pipeline.predict.result import answers_as_dicts
 from ped_pipeline.predict.settings import PredictSettings
-from ped_pipeline.selection.settings import with_dt
+from ped_pipeline.selection.settings import LIVE_CONTEXT_METHODS, with_dt
 
 logger = logging.getLogger(__name__)
 
@@ -64,6 +64,7 @@ def choose_default(
     choice = choose_default_method(
         gauges,
         settings.level,
+        [m for m in resources.settings.methods if m not in LIVE_CONTEXT_METHODS],
         resamples=calibration_settings.resamples,
         interval=calibration_settings.interval,
         seed=calibration_settings.seed,
