@@ -23,8 +23,9 @@ plain cluster method. A selection served by a coarser step is status
 first step's reason (``unknown_context``, ``too_little_history``, ``beyond_threshold``,
 ``filtered_out``), counted in the run's summary as every fallback is.
 
-Without a ``chunk_context`` table (the predictor, until it has live context) every key is
-``unknown``: every pedestrian takes the plain cluster method (``fallback_coarser:clusters``).
+Without a ``chunk_context`` table every key is ``unknown``: every pedestrian takes the plain
+cluster method (``fallback_coarser:clusters``). The predictor leaves the method out
+(``settings.LIVE_CONTEXT_METHODS``) until its queries carry a context.
 """
 
 from __future__ import annotations
@@ -213,7 +214,8 @@ class ContextState:
 
 def prepare_context(resources: ContextResources, ctx: FoldContext) -> ContextState:
     """The fold's state: the space method's (reused when the table prepared it for this fold),
-    the bank's context codes, and the instances' own contexts (logged: group sizes)."""
+    the bank's context codes and the instances' own contexts; logged with the bank chunks
+    unknown in every column of the key and those in the space's clusters."""
     settings = resources.settings
     method = settings.method
     cluster = ctx.state.get(method)
