@@ -25,13 +25,26 @@ from ped_pipeline.selection.regions import intersection_regions
 from ped_pipeline.trajectories import chunk_tensor
 
 ROOT = Path(__file__).resolve().parents[2]
-METHODS = ("baseline", "labeling", "all_history", "raw_clusters", "transformer_clusters")
+METHODS = (
+    "baseline",
+    "labeling",
+    "all_history",
+    "raw_clusters",
+    "transformer_clusters",
+    "context_clusters",
+)
 
 
-def sind_predictor(sind: SimpleNamespace, params: dict, raw_root: Path) -> Predictor:
+def sind_predictor(
+    sind: SimpleNamespace,
+    params: dict,
+    raw_root: Path,
+    chunk_context: pd.DataFrame | None = None,
+) -> Predictor:
     """The predictor of ``sind`` (``data_processing_in_process`` of the sample) with the run's
     ``params`` (``project_parameters("sind", ...)``), every method answering, calibrated at 0.9
-    with made-up λ_k = 1 + k/48 for every method."""
+    with made-up λ_k = 1 + k/48 for every method; ``chunk_context``: the chunks' context (for
+    ``context_clusters``' groups; None: every history chunk's context unknown)."""
     chunks, split = sind.chunks, sind.track_split
     history = chunk_history(chunks, split)
     _, raw = fit_raw_space(chunks, history, params["cluster"])
@@ -75,5 +88,6 @@ def sind_predictor(sind: SimpleNamespace, params: dict, raw_root: Path) -> Predi
         encoder=encoder,
         normalisation=normaliser.to_dict(),
         calibration=calibration,
+        chunk_context=chunk_context,
     )
     return Predictor.from_bundle(bundle)

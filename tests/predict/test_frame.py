@@ -13,10 +13,11 @@ import mlflow  # noqa: F401 (project_parameters imports it; its first import run
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import SIND, project_parameters
+from conftest import PROJECT_ROOT, SIND, project_parameters
 from frame_fixture import sind_predictor
 
 from ped_pipeline.encoder import embed_raw_chunks
+from ped_pipeline.pipelines.data_processing.nodes import join_chunk_context
 from ped_pipeline.predict import Observed, PredictInputError
 from ped_pipeline.predict.frame import HistoryCache, history_cache
 from ped_pipeline.reachability import ReachabilityOptions
@@ -228,3 +229,32 @@ def test_mondrian_answers_scale_by_the_pedestrians_group(predictor, sind_in_proc
     assert seen == set(groups)  # both groups, the Mondrian λ and the fallback one
     unseen = mondrian.predict_frame(frame.assign(signal_state="red"), methods="physics", level=0.9)
     assert all("pooled λ: context group red/" in a.calibration for a in unseen)
+
+
+def test_context_clusters_groups_queries_by_their_live_context(sind_in_process, sind_root):
+    params = project_parameters("sind", {"raw_dir": str(sind_root)})
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(PROJECT_ROOT)  # the lanelet maps' paths are relative to the project
+        chunk_context, _, _ = join_chunk_context(
+            sind_in_process.chunks,
+            str(sind_root),
+            params["dt"],
+            params["intersections"],
+            params["context"],
+            params["reachability"]["regions"],
+        )
+    predictor = sind_predictor(sind_in_process, params, sind_root, chunk_context)
+    assert "context_clusters" in predictor.methods
+    frame = windows(sind_in_process.tracks, 8)
+    unknown = predictor.predict_frame(frame, methods="context_clusters", level=0.9)
+    # no live signal: every key with the signal is skipped, the first for unknown context
+    assert all(a.fallback_reason == "unknown_context" for a in unknown)
+    assert {a.context["signal_state"] for a in unknown} == {"unknown"}
+    given = frame.assign(signal_state="green")
+    known = predictor.predict_frame(given, methods="context_clusters", level=0.9)
+    assert "unknown_context" not in {a.fallback_reason for a in known}
+    assert "ok" in {a.status for a in known}  # served under the full key
+    single = predictor.predict(given, methods="context_clusters", level=0.9)
+    for a, b in zip(known, single, strict=True):  # the frame path equals the one-at-a-time one
+        assert a.to_dict(with_sets=False) == b.to_dict(with_sets=False)
+        assert_same_sets(a, b)

@@ -16,6 +16,8 @@ folder) and what :meth:`Predictor.from_folder` reads::
                                     written before the manifest alone checked them; still read)
       history_chunks.parquet        every chunk of the history tracks (train + validation), labelled
       history_embeddings.parquet    their embeddings (optional)
+      history_context.parquet       their context at t₀ (chunk_context's rows; optional: without
+                                    it context_clusters serves the plain clusters)
       regions.json                  the intersections' regions
       calibration.parquet           the λ table (optional: without it, answers are uncalibrated)
       mondrian_calibration.parquet  λ per context group (optional: a run with calibration.mondrian)
@@ -74,6 +76,7 @@ class PredictorBundle:
     calibration: pd.DataFrame | None = None
     default_method: dict[str, Any] | None = None
     mondrian_calibration: pd.DataFrame | None = None
+    history_context: pd.DataFrame | None = None
 
 
 def write_bundle(bundle: PredictorBundle, folder: str | Path) -> Path:
@@ -98,6 +101,8 @@ def write_bundle(bundle: PredictorBundle, folder: str | Path) -> Path:
             write_index(index, trees, index_sidecar(trees))
     if bundle.history_embeddings is not None:
         bundle.history_embeddings.to_parquet(root / "history_embeddings.parquet", index=False)
+    if bundle.history_context is not None:
+        bundle.history_context.to_parquet(root / "history_context.parquet", index=False)
     if bundle.calibration is not None:
         bundle.calibration.to_parquet(root / "calibration.parquet", index=False)
     if bundle.mondrian_calibration is not None:
@@ -148,6 +153,7 @@ def read_bundle(folder: str | Path) -> PredictorBundle:
         calibration=optional("calibration.parquet", pd.read_parquet),
         default_method=optional("default_method.json", lambda p: json.loads(p.read_text())),
         mondrian_calibration=optional("mondrian_calibration.parquet", pd.read_parquet),
+        history_context=optional("history_context.parquet", pd.read_parquet),
     )
 
 
@@ -173,6 +179,7 @@ def assemble_bundle(  # noqa: PLR0913 (one argument per product of the run)
     calibration: pd.DataFrame | None = None,
     default_method: dict[str, Any] | None = None,
     mondrian_calibration: pd.DataFrame | None = None,
+    chunk_context: pd.DataFrame | None = None,
 ) -> PredictorBundle:
     """The bundle of a run: the history of its evaluation without cross-validation (train +
     validation tracks, ``engine.plan_folds``), labelled; the physics a_max resolved as the
@@ -182,7 +189,8 @@ def assemble_bundle(  # noqa: PLR0913 (one argument per product of the run)
     validation tracks) are kept; an empty table leaves the bundle uncalibrated.
     ``default_method``: the run's choice (``predict.default_method``), kept as it is.
     ``mondrian_calibration``: the run's λ per context group; its rows of the folds kept from the
-    λ table are kept (none: the predictor answers with the pooled λ)."""
+    λ table are kept (none: the predictor answers with the pooled λ). ``chunk_context``: the
+    run's context per chunk; the history chunks' rows are kept (``context_clusters``' groups)."""
     from ped_pipeline.selection.engine import plan_folds, resolve_a_max
     from ped_pipeline.selection.settings import ReachabilityConfig
 
@@ -196,6 +204,9 @@ def assemble_bundle(  # noqa: PLR0913 (one argument per product of the run)
     history = history.assign(label=history["chunk_id"].map(labels).fillna("unlabeled"))
     if embeddings is not None:
         embeddings = embeddings[embeddings["chunk_id"].isin(history["chunk_id"])]
+    if chunk_context is not None:
+        chunk_context = chunk_context[chunk_context["chunk_id"].isin(history["chunk_id"])]
+        chunk_context = chunk_context.reset_index(drop=True)
     calibration, mondrian_calibration = (
         None if table is None else _predictor_folds(table)
         for table in (calibration, mondrian_calibration)
@@ -214,6 +225,7 @@ def assemble_bundle(  # noqa: PLR0913 (one argument per product of the run)
         calibration=calibration,
         default_method=default_method,
         mondrian_calibration=mondrian_calibration,
+        history_context=chunk_context,
     )
 
 

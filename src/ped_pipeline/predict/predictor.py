@@ -41,18 +41,14 @@ from ped_pipeline.selection.clusters import (
     nearest_clusters,
 )
 from ped_pipeline.selection.context import FoldContext, InstanceInfo, Method
+from ped_pipeline.selection.context_clusters import ContextState, context_resources
 from ped_pipeline.selection.engine import deliver, prepare_fold
 from ped_pipeline.selection.fallback import Outcome
 from ped_pipeline.selection.history import HistoryBank, heading
 from ped_pipeline.selection.methods import methods as method_table
 from ped_pipeline.selection.oracle import UNAVAILABLE, label_chunk_values
 from ped_pipeline.selection.regions import Regions
-from ped_pipeline.selection.settings import (
-    LABELING,
-    LIVE_CONTEXT_METHODS,
-    PHYSICS,
-    ReachabilityConfig,
-)
+from ped_pipeline.selection.settings import CONTEXT, LABELING, PHYSICS, ReachabilityConfig
 from ped_pipeline.trajectories import FEATURES
 from ped_pipeline.trajectories.context import UNKNOWN, ContextMap, ContextSettings, live_context
 
@@ -159,11 +155,10 @@ class Predictor:
             track_split=None,
             cv_folds=None,
         )
-        table = {  # the methods a query can serve: none that needs live context (not given yet)
-            name: method
-            for name, method in method_table(resources).items()
-            if name not in LIVE_CONTEXT_METHODS
-        }
+        context_methods = context_resources(
+            resources, evaluation.context_clusters, bundle.history_context
+        )
+        table = method_table(resources, context_methods)
         selection = replace(config.selection, progress=False, n_jobs=1)
         context = prepare_fold(
             FoldContext(fold=0, bank=bank, settings=selection, options=config.options), table
@@ -600,11 +595,16 @@ class Predictor:
 
     def _with_queries(self, infos: Sequence[InstanceInfo], names: Iterable[str]) -> FoldContext:
         """The context with the batch's transformer queries: the encoder's embeddings of the
-        observed chunks (``embed_raw_chunks``, as the embed stage), by their chunk ids."""
-        if TRANSFORMER not in names or TRANSFORMER not in self.context.state:
-            return self.context
-        state: MethodState = self.context.state[TRANSFORMER]
-        if state.space.reason is not None:
+        observed chunks (``embed_raw_chunks``, as the embed stage), by their chunk ids, in the
+        transformer space of ``transformer_clusters`` and of ``context_clusters`` (``space:
+        transformer``), where asked."""
+        state = self.context.state
+        spaces = {
+            name: state[name]
+            for name in (TRANSFORMER, CONTEXT)
+            if name in names and name in state and _transformer_space(state[name]) is not None
+        }
+        if not spaces:
             return self.context
         ids = pd.Index([info.chunk_id for info in infos])
         if self.encoder is None or self.normaliser is None:
@@ -624,8 +624,14 @@ class Predictor:
                     num_threads=torch.get_num_threads(),
                 ).astype(np.float64),
             )
-        queried = replace(state, space=replace(state.space, vectors=vectors))
-        return replace(self.context, state={**self.context.state, TRANSFORMER: queried})
+        queried = dict(state)
+        for name, method in spaces.items():
+            cluster = method.cluster if isinstance(method, ContextState) else method
+            cluster = replace(cluster, space=replace(cluster.space, vectors=vectors))
+            queried[name] = (
+                replace(method, cluster=cluster) if isinstance(method, ContextState) else cluster
+            )
+        return replace(self.context, state=queried)
 
     def _assignment(
         self, name: str, info: InstanceInfo, ctx: FoldContext
@@ -673,6 +679,15 @@ def _scaled(zonotope: Zonotope, lambdas: np.ndarray | None, k: int) -> Zonotope:
     if lambdas is None:
         return zonotope
     return Zonotope._trusted(zonotope.center, lambdas[k - 1] * zonotope.generators)
+
+
+def _transformer_space(method: Any) -> MethodState | None:
+    """The transformer-space cluster state of a prepared method (``transformer_clusters``, or
+    ``context_clusters`` with ``space: transformer``) that can answer queries, else None."""
+    cluster = method.cluster if isinstance(method, ContextState) else method
+    if not isinstance(cluster, MethodState) or cluster.space.reason is not None:
+        return None
+    return cluster if cluster.space.space == "transformer" else None
 
 
 def _distance_to_box(point: np.ndarray, box: np.ndarray) -> float:

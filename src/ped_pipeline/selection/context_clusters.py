@@ -24,8 +24,9 @@ first step's reason (``unknown_context``, ``too_little_history``, ``beyond_thres
 ``filtered_out``), counted in the run's summary as every fallback is.
 
 Without a ``chunk_context`` table every key is ``unknown``: every pedestrian takes the plain
-cluster method (``fallback_coarser:clusters``). The predictor leaves the method out
-(``settings.LIVE_CONTEXT_METHODS``) until its queries carry a context.
+cluster method (``fallback_coarser:clusters``). The pedestrian's own context is its chunk's row of
+``chunk_context`` (evaluated chunks) or the predictor's live context of the query
+(``InstanceInfo.context``: the signal as the caller sends it, ``unknown`` when absent).
 """
 
 from __future__ import annotations
@@ -290,11 +291,12 @@ def select_context(info: InstanceInfo, ctx: FoldContext) -> Selection:
     vector = fitted.query(info)
     if vector is None:
         return Selection.none(NO_VECTOR)
-    own = (
-        state.own_context.loc[info.chunk_id]
-        if info.chunk_id in state.own_context.index
-        else pd.Series(UNKNOWN, index=list(KEY_COLUMNS), dtype=object)
-    )
+    if info.context is not None:  # the predictor's query: its live context
+        own = pd.Series({c: info.context.get(c, UNKNOWN) for c in KEY_COLUMNS}, dtype=object)
+    elif info.chunk_id in state.own_context.index:  # an evaluated chunk: its chunk_context row
+        own = state.own_context.loc[info.chunk_id]
+    else:
+        own = pd.Series(UNKNOWN, index=list(KEY_COLUMNS), dtype=object)
     first_reason = None
     for step, key in enumerate(settings.keys):
         values = [UNKNOWN if pd.isna(own[c]) else str(own[c]) for c in key]

@@ -24,9 +24,6 @@ TRANSFORMER = "transformer_clusters"
 CONTEXT = "context_clusters"  # the cluster space restricted to the pedestrian's context group
 # Every selection method a method table can hold (``selection.methods.methods``), besides physics.
 METHOD_NAMES = ("baseline", LABELING, "all_history", RAW, TRANSFORMER, CONTEXT)
-# Methods whose selection needs the pedestrian's context at t₀, which the predictor's queries do
-# not carry yet: evaluated, never the predictor's default nor in its table (docs/selection.md).
-LIVE_CONTEXT_METHODS = (CONTEXT,)
 INPUT_ANCHORS = ("history", "pedestrian")
 CV_BY = ("track", "intersection")  # reachability.cv_by: what a cross-validation fold leaves out
 # Where the per-instance map runs: the local process pool or Ray tasks (docs/scale.md).

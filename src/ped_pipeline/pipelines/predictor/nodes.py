@@ -19,7 +19,7 @@ from ped_pipeline.predict.default_method import choose_default_method
 from ped_pipeline.predict.predictor import Predictor
 from ped_pipeline.predict.result import answers_as_dicts
 from ped_pipeline.predict.settings import PredictSettings
-from ped_pipeline.selection.settings import LIVE_CONTEXT_METHODS, with_dt
+from ped_pipeline.selection.settings import with_dt
 
 logger = logging.getLogger(__name__)
 
@@ -64,7 +64,7 @@ def choose_default(
     choice = choose_default_method(
         gauges,
         settings.level,
-        [m for m in resources.settings.methods if m not in LIVE_CONTEXT_METHODS],
+        resources.settings.methods,
         resamples=calibration_settings.resamples,
         interval=calibration_settings.interval,
         seed=calibration_settings.seed,
@@ -136,6 +136,7 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
         calibration=calibration,
         default_method=default_method,
         mondrian_calibration=mondrian_calibration if len(mondrian_calibration) else None,
+        chunk_context=products.chunk_context,
     )
     logger.info(
         "predictor: %d history chunks of %d intersections, a_max %.3f m/s², %s, default %s",
