@@ -8,6 +8,7 @@ evaluation:
     location_filter: null    # null (paper) | [[..], [..]]: own-intersection chunks through <p0, G>
     heading_tolerance: null  # null (paper) | rad: chunk heading within this of the pedestrian's
     raw_space: standardised  # standardised (cluster stage) | raw_units (paper); fitted per fold in CV
+    union: false             # false: the n_clusters' chunks pooled, one set per step | true: each cluster its own set, the answer their union (docs/selection.md "Unions")
     overrides: {}            # per method, e.g. {transformer_clusters: {n_clusters: 2}}
   cv:
     retrain_encoder: false   # true: a new encoder per CV fold on its history (slow); false: reuse, reported

@@ -10,7 +10,10 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
+from ped_pipeline.selection.unions import UnionTable
+
 from .calibration import (
+    PARTS,
     PER_STEP,
     RANK_SLACK,
     calibrate,
@@ -190,7 +193,9 @@ def _resampled_calibration(
     fold. A resample repeats each track's instances as often as the track was drawn, so λ is the
     smallest gauge whose cumulative weight in gauge order reaches ⌈(n_b + 1)q⌉ (n_b the resample's
     calibration size), ∞ beyond n_b. Returns the covered weight and the calibrated area sum, each
-    (levels, resamples), and the calibrated weight (resamples,), summed over the parts.
+    (levels, resamples), and the calibrated weight (resamples,), summed over the parts. A union
+    row (:data:`~.calibration.PARTS`) adds its exact union area at each resample's λ, tabulated
+    at the distinct λ the resamples reach (:func:`_union_area_sums`).
     """
     covered = area = count = 0.0
     for cal, cal_w, test, test_w in parts:
@@ -204,7 +209,17 @@ def _resampled_calibration(
         w_test = _weights_of(test, test_w)[:, order]
         cum_test = np.concatenate([np.zeros((len(w_test), 1)), np.cumsum(w_test, axis=1)], axis=1)
         n_test = cum_test[:, -1]
-        area_sum = w_test @ test["area"].to_numpy()[order]
+        union = (
+            test[PARTS].notna().to_numpy()[order]
+            if PARTS in test.columns
+            else np.zeros(len(order), bool)
+        )
+        parts = None
+        if union.any():  # the union rows' areas at λ come from their parts
+            parts = UnionTable.of_encoded(test[PARTS].to_numpy()[order][union].tolist())
+            area_sum = w_test[:, ~union] @ test["area"].to_numpy()[order][~union]
+        else:
+            area_sum = w_test @ test["area"].to_numpy()[order]
         rows = np.arange(len(w_test))
         part_covered, part_area = [], []
         for level in levels:
@@ -214,11 +229,28 @@ def _resampled_calibration(
             inside = np.searchsorted(g_test, lam, side="right")
             part_covered.append(cum_test[rows, inside])
             with np.errstate(invalid="ignore"):  # an undrawn fold (no area) adds 0, not ∞·0
-                part_area.append(np.where(area_sum > 0, lam * lam * area_sum, 0.0))
+                level_area = np.where(area_sum > 0, lam * lam * area_sum, 0.0)
+            if parts is not None:
+                level_area = level_area + _union_area_sums(parts, w_test[:, union], lam)
+            part_area.append(level_area)
         covered = covered + np.array(part_covered)
         area = area + np.array(part_area)
         count = count + n_test
     return covered, count, area
+
+
+def _union_area_sums(parts: UnionTable, weights: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """(resamples,): Σ_i w_bi · A_i(λ_b), the weighted exact union areas of the union rows
+    ``parts`` at each resample's λ (``weights`` (resamples, rows)); each distinct finite λ is
+    computed once; ∞ where λ = ∞ and a union row was drawn."""
+    out = np.zeros(len(lam))
+    drawn = weights.sum(axis=1) > 0
+    finite = np.isfinite(lam)
+    values, which = np.unique(lam[finite], return_inverse=True)
+    areas = np.stack([parts.areas(v) for v in values]) if len(values) else np.zeros((0, parts.n))
+    out[finite] = np.einsum("bi,bi->b", weights[finite], areas[which])
+    out[~finite & drawn] = np.inf
+    return out
 
 
 def _wide(rows: pd.DataFrame, weights: tuple[pd.Index, np.ndarray]):

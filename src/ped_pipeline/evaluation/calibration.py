@@ -19,6 +19,11 @@ instance exchangeable with them (split conformal); λ = ∞ ("not calibratable")
   coverage-area figure, the report of the reachability stage, Table I at equal coverage).
 
 The tables are long: one row per instance × method × step (× level once calibrated).
+
+A union method's set (``selection.unions``: per step the union of convex parts, each scaled
+about its own centre) has gauge = the smallest of its parts' and is calibrated by the same λ; only
+its area at λ is not λ²·area: its gauge rows carry the parts (column :data:`PARTS`) and
+:func:`apply_calibration` computes the union's area at λ exactly.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ import pandas as pd
 from pydantic import Field
 
 from ped_pipeline.parameter_model import section
+from ped_pipeline.selection.unions import UNION_PARTS, UnionTable
 from ped_pipeline.trajectories import base_track_ids
 
 ALL_FOLDS = "all"
@@ -43,6 +49,9 @@ RANK_SLACK = 1e-9  # ⌈(n+1)q⌉ of a product that should be an integer, despit
 PER_STEP = "per_step"  # λ_k per step: the truth inside at each step k with probability ≥ q
 WHOLE_PATH = "whole_path"  # one λ: the truth inside at every step with probability ≥ q
 TARGETS = (PER_STEP, WHOLE_PATH)
+# The optional gauge-table column of a union row: its parts at that step (reachable_sets'
+# ``union_parts`` entry of the step); None on the rows of a single set.
+PARTS = "parts"
 
 
 # ---------------------------------------------------------------------------------- settings
@@ -107,7 +116,9 @@ class CalibrationSettings:
 def gauge_table(reachable_sets: pd.DataFrame) -> pd.DataFrame:
     """The long gauge table (:data:`GAUGE_COLUMNS`) of ``reachable_sets`` rows, one row per
     instance × method × step k = 1 … S, from their ``gauge_per_step`` and ``area_per_step`` lists.
-    ``fold``: the row's fold (0 without CV), ``base_track``: its base pedestrian."""
+    ``fold``: the row's fold (0 without CV), ``base_track``: its base pedestrian. Where
+    ``reachable_sets`` has union rows (its ``union_parts`` column), a :data:`PARTS` column holds
+    each union row's parts at the step (None elsewhere)."""
     missing = {
         "instance_id",
         "track_id",
@@ -139,7 +150,27 @@ def gauge_table(reachable_sets: pd.DataFrame) -> pd.DataFrame:
             "area": area.ravel(),
         }
     )
+    if UNION_PARTS in reachable_sets.columns:
+        table[PARTS] = [
+            None if not _is_union(parts) else part
+            for parts in reachable_sets[UNION_PARTS]
+            for part in (_steps_of(parts, steps))
+        ]
     return checked_gauges(table)
+
+
+def _is_union(parts) -> bool:
+    """Whether a ``union_parts`` entry holds parts (plain rows hold None or NaN)."""
+    return parts is not None and not (isinstance(parts, float) and math.isnan(parts))
+
+
+def _steps_of(parts, steps: int) -> list:
+    """A ``union_parts`` entry as one item per step (None × steps for a plain row)."""
+    if not _is_union(parts):
+        return [None] * steps
+    if len(parts) != steps:
+        raise ValueError(f"{UNION_PARTS}: {len(parts)} steps of parts, the row has {steps} gauges")
+    return list(parts)
 
 
 def checked_gauges(gauges: pd.DataFrame) -> pd.DataFrame:
@@ -273,14 +304,15 @@ def apply_calibration(
     gauges: pd.DataFrame, lambdas: pd.DataFrame, *, per_fold: bool
 ) -> pd.DataFrame:
     """Each gauge row × level with its λ: ``covered`` = gauge ≤ λ, ``calibrated_area`` = λ²·area
-    (R_k scaled by λ about its centre; ∞ when λ = ∞).
+    (R_k scaled by λ about its centre; ∞ when λ = ∞); a union row (:data:`PARTS`): the exact area
+    of the union of its parts, each scaled by λ about its own centre.
 
     ``per_fold``: each instance takes its own fold's λ (cross-conformal); otherwise fold
     :data:`SPLIT_FOLD` (split conformal: the instances are not the calibration set's).
     """
     gauges = checked_gauges(gauges)
     key = gauges["fold"].astype(str) if per_fold else pd.Series(SPLIT_FOLD, index=gauges.index)
-    out = gauges.assign(_fold=key.to_numpy()).merge(
+    out = gauges.assign(_fold=key.to_numpy(), _row=np.arange(len(gauges))).merge(
         lambdas[["method", "level", "step", "fold", "lambda"]].rename(columns={"fold": "_fold"}),
         on=["method", "step", "_fold"],
         how="left",
@@ -296,7 +328,27 @@ def apply_calibration(
     out["covered"] = out["gauge"].to_numpy() <= lam
     with np.errstate(invalid="ignore"):
         out["calibrated_area"] = np.where(np.isinf(lam), np.inf, lam * lam * out["area"].to_numpy())
-    return out.drop(columns="_fold")
+    if PARTS in gauges.columns and gauges[PARTS].notna().any():
+        out["calibrated_area"] = _union_areas(gauges, out, lam)
+    return out.drop(columns=["_fold", "_row"])
+
+
+def _union_areas(gauges: pd.DataFrame, out: pd.DataFrame, lam: np.ndarray) -> np.ndarray:
+    """``out``'s calibrated areas with each union row's replaced by the exact area of its parts
+    scaled by its λ: the parts read once (each gauge row), their union computed per level."""
+    union = np.flatnonzero(gauges[PARTS].notna().to_numpy())
+    table = UnionTable.of_encoded(gauges[PARTS].to_numpy()[union].tolist())
+    position = np.full(len(gauges), -1)
+    position[union] = np.arange(len(union))
+    at = position[out["_row"].to_numpy()]
+    area = out["calibrated_area"].to_numpy(dtype=np.float64).copy()
+    level = out["level"].to_numpy()
+    for value in np.unique(level):
+        rows = np.flatnonzero((at >= 0) & (level == value))  # each union row once per level
+        scale = np.ones(table.n)
+        scale[at[rows]] = lam[rows]
+        area[rows] = table.areas(scale)[at[rows]]
+    return area
 
 
 def calibrate(

@@ -32,6 +32,7 @@ from ped_pipeline.selection.context import FoldContext, InstanceInfo
 from ped_pipeline.selection.engine import choose, deliver
 from ped_pipeline.selection.fallback import FALLBACK_PHYSICS, Outcome
 from ped_pipeline.selection.settings import LABELING, PHYSICS
+from ped_pipeline.selection.unions import UnionResult
 from ped_pipeline.trajectories import FEATURES, IngestSettings
 
 from .observed import (
@@ -436,12 +437,16 @@ def predict_windows(
         for i, info in enumerate(infos):
             outcome = choose(info, ctx, select, steps, core=core)
             outcomes[i, name] = outcome
-            if outcome.result is _PENDING:
-                waiting.append((i, name, len(deferred.histories) - 1))
+            # the chain's last requests are its sets: one, or a union's parts, in order
+            parts = len(outcome.result.parts) if isinstance(outcome.result, UnionResult) else 1
+            if outcome.result is _PENDING or parts > 1:
+                made = len(deferred.histories)
+                waiting.append((i, name, range(made - parts, made)))
     results = deferred.run()
-    for i, name, request in waiting:
-        result = None if results is None else results[request]
-        if result is not None and result.finite:
+    for i, name, requests in waiting:
+        found = [None] * len(requests) if results is None else [results[r] for r in requests]
+        if all(r is not None and r.finite for r in found):
+            result = found[0] if len(found) == 1 else UnionResult(tuple(found))
             outcomes[i, name] = replace(outcomes[i, name], result=result)
         else:
             outcomes[i, name] = choose(infos[i], ctx, predictor.table[name].select, steps)

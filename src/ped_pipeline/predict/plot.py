@@ -41,9 +41,10 @@ def prediction_figure(
             shown = [s for s in p.sets if any(abs(s.t - t) < 0.051 for t in times)]
             for j, s in enumerate(shown):
                 last = j == len(shown) - 1
-                ax.add_patch(
-                    s.zonotope.patch(fill=False, ec=color(p.method, i), lw=1.8 if last else 0.9)
-                )
+                for part in s.parts:  # a union method's set: each convex part's outline
+                    ax.add_patch(
+                        part.patch(fill=False, ec=color(p.method, i), lw=1.8 if last else 0.9)
+                    )
                 points.append(s.vertices)
             final = p.sets[-1].area if p.sets else math.nan
             status = "" if p.status == "ok" else f" ({p.status.split(':')[0]})"

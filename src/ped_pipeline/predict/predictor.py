@@ -47,6 +47,7 @@ from ped_pipeline.selection.methods import methods as method_table
 from ped_pipeline.selection.oracle import UNAVAILABLE, label_chunk_values
 from ped_pipeline.selection.regions import Regions
 from ped_pipeline.selection.settings import LABELING, PHYSICS, ReachabilityConfig
+from ped_pipeline.selection.unions import SetUnion
 from ped_pipeline.trajectories import FEATURES
 
 from .bundle import PredictorBundle, read_bundle
@@ -313,7 +314,7 @@ class Predictor:
         info: InstanceInfo,
         name: str,
         outcome: Outcome,
-        sets: Sequence[Zonotope],
+        sets: Sequence[Zonotope | SetUnion],
         assignment: tuple[tuple[int, ...], float | None],
         lambdas: Mapping[str, np.ndarray],
         calibration: Calibration,
@@ -342,7 +343,14 @@ class Predictor:
             fold=calibration.fold,
             new_intersection=not self.has_history(info.intersection),
             frame_flag=frame_flag,
+            union=self.is_union(name),
         )
+
+    def is_union(self, name: str) -> bool:
+        """Whether method ``name`` answers unions of parts (a cluster method with ``union:
+        true``, docs/selection.md "Unions")."""
+        state = self.context.state.get(name)
+        return isinstance(state, MethodState) and state.settings.union
 
     def predict_frame(
         self,
@@ -577,10 +585,15 @@ def _level_value(level: Any) -> float:
     return value
 
 
-def _scaled(zonotope: Zonotope, lambdas: np.ndarray | None, k: int) -> Zonotope:
-    """R_k scaled by λ_k about its centre (∞: the whole plane, reported as such by the caller)."""
+def _scaled(
+    zonotope: Zonotope | SetUnion, lambdas: np.ndarray | None, k: int
+) -> Zonotope | SetUnion:
+    """R_k scaled by λ_k about its centre, a union's parts each about its own (∞: the whole
+    plane, reported as such by the caller)."""
     if lambdas is None:
         return zonotope
+    if isinstance(zonotope, SetUnion):
+        return zonotope.scaled(lambdas[k - 1])
     return Zonotope._trusted(zonotope.center, lambdas[k - 1] * zonotope.generators)
 
 

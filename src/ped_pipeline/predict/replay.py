@@ -471,10 +471,11 @@ def _drawn(replay: Replay) -> list[_Drawn]:
         for a in answer:
             if a.method != method or not a.sets:
                 continue
-            for shown in SHOWN_TIMES:
-                outline = _outline(a.sets[_step_of(shown, len(a.sets)) - 1].vertices)
-                if outline is not None:
-                    sets[shown].append(outline)
+            for shown in SHOWN_TIMES:  # a union method's set: each part's outline
+                for vertices in a.sets[_step_of(shown, len(a.sets)) - 1].outlines:
+                    outline = _outline(vertices)
+                    if outline is not None:
+                        sets[shown].append(outline)
         out.append(_Drawn(float(t), pasts, positions, [str(p) for p, _ in groups], sets))
     return out
 

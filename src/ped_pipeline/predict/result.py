@@ -1,5 +1,6 @@
 """What the predictor answers: per pedestrian and method, the reachable sets R_1 … R_48 and how
-they were chosen (docs/predict.md, "JSON answer")."""
+they were chosen (docs/predict.md, "JSON answer"). A union method's set at a step is the union of
+convex parts (``selection.unions``): its answer lists the parts."""
 
 from __future__ import annotations
 
@@ -17,27 +18,45 @@ from ped_pipeline.reachability.zonotope import (
     stack_2d,
     vertices_2d,
 )
+from ped_pipeline.selection.unions import SetUnion, union_areas
 
 UNCALIBRATED = "uncalibrated"  # raw sets, asked for (``level="none"``)
 # Raw sets because the run has no λ table (its calibration found no validation or test instances).
 NO_CALIBRATION_TABLE = "uncalibrated: this run has no calibration table"
+# The version of the JSON answer's schema (docs/predict.md, "JSON answer"): 2 added the union
+# methods' answers (sets of parts) and this field.
+SCHEMA_VERSION = 2
 
 
 @dataclass(frozen=True)
 class StepSet:
-    """R_k: the zonotope k steps (t = k·dt s) after the last observed sample."""
+    """R_k: the zonotope k steps (t = k·dt s) after the last observed sample, or, for a union
+    method, the union of its parts (:class:`~ped_pipeline.selection.unions.SetUnion`)."""
 
     step: int
     t: float
-    zonotope: Zonotope
+    zonotope: Zonotope | SetUnion
+
+    @property
+    def parts(self) -> tuple[Zonotope, ...]:
+        """The convex parts of the set (one for a zonotope)."""
+        z = self.zonotope
+        return z.parts if isinstance(z, SetUnion) else (z,)
 
     @property
     def vertices(self) -> np.ndarray:
-        """Polygon vertices in order (counter-clockwise, from :meth:`Zonotope.vertices`)."""
-        return self.zonotope.vertices()
+        """Polygon vertices in order (counter-clockwise, from :meth:`Zonotope.vertices`); of a
+        union, every part's vertices one after the other (its extent; :attr:`outlines` draws)."""
+        return np.vstack(self.outlines)
+
+    @property
+    def outlines(self) -> list[np.ndarray]:
+        """Each part's polygon vertices in order."""
+        return [z.vertices() for z in self.parts]
 
     @property
     def area(self) -> float:
+        """Exact area (of a union: the union's, overlaps once)."""
         return self.zonotope.area()
 
 
@@ -67,6 +86,10 @@ class MethodPrediction:
             calibrated physics box instead of the method's sets: ``short_past`` (less past than
             the observed window) or ``deadline`` (not reached by ``deadline_ms``); None: not
             flagged (docs/predict.md, "Frames").
+        union: the method answers unions of parts (a cluster method with ``union: true``): each
+            set is a :class:`~ped_pipeline.selection.unions.SetUnion` where the method's own
+            clusters gave it (a fallback's set is one zonotope), and the JSON and GeoJSON answers
+            list parts.
     """
 
     pedestrian: str
@@ -84,6 +107,7 @@ class MethodPrediction:
     fold: str | None = None
     new_intersection: bool = False
     frame_flag: str | None = None
+    union: bool = False
 
     def to_dict(self, with_sets: bool = True, vertices: bool = True) -> dict[str, Any]:
         """The JSON answer (docs/predict.md, "JSON answer"); ``vertices=False``: each set by its
@@ -91,6 +115,7 @@ class MethodPrediction:
         if with_sets:
             return answers_as_dicts([self], vertices)[0]
         out = {
+            "schema_version": SCHEMA_VERSION,
             "pedestrian": self.pedestrian,
             "intersection": self.intersection,
             "method": self.method,
@@ -106,6 +131,7 @@ class MethodPrediction:
             "fold": self.fold,
             "calibration": self.calibration,
             "new_intersection": self.new_intersection,
+            "union": self.union,
         }
         if self.frame_flag is not None:  # answers without a flag keep their format
             out["frame_flag"] = self.frame_flag
@@ -119,30 +145,38 @@ def answers_as_dicts(
     in one batched call each (a frame's answers: ~1,500 sets). Each set: ``step``, ``t``,
     ``center``, ``generators``, ``vertices`` and its exact ``area``; ``vertices=False`` (the
     compact answer): no vertices, and the generators are the set's distinct directions (parallel
-    ones summed: the same zonotope in a few columns, the vertices follow from them)."""
-    zonotopes = [s.zonotope for a in answers for s in a.sets]
+    ones summed: the same zonotope in a few columns, the vertices follow from them). A union
+    method's set: ``step``, ``t``, the union's exact ``area`` and ``parts``, each part as a set
+    above (``center``, ``generators``, ``vertices``, ``area``)."""
+    zonotopes = [z for a in answers for s in a.sets for z in s.parts]
     centers, generators = stack_2d(zonotopes)
     areas = area_2d(generators).tolist()
     outlines = vertices_2d(centers, generators) if vertices and zonotopes else None
     if not vertices:  # the set's distinct directions: parallel generators summed, zeros left out
         merged, counts = sorted_directions_batch(generators)
         directions = [merged[i, :, :n].tolist() for i, n in enumerate(counts.tolist())]
+    unions = [s.parts for a in answers if a.union for s in a.sets]
+    union_area = iter(union_areas(unions).tolist() if unions else [])
     out, at = [], 0
     for answer in answers:
         entry = answer.to_dict(with_sets=False)
         sets = []
         for s in answer.sets:
-            step = {
-                "step": s.step,
-                "t": s.t,
-                "center": s.zonotope.center.tolist(),
-                "generators": s.zonotope.generators.tolist() if vertices else directions[at],
-            }
-            if outlines is not None:
-                step["vertices"] = outlines[at].tolist()
-            step["area"] = areas[at]
-            sets.append(step)
-            at += 1
+            parts = []
+            for z in s.parts:
+                part = {
+                    "center": z.center.tolist(),
+                    "generators": z.generators.tolist() if vertices else directions[at],
+                }
+                if outlines is not None:
+                    part["vertices"] = outlines[at].tolist()
+                part["area"] = areas[at]
+                parts.append(part)
+                at += 1
+            if answer.union:
+                sets.append({"step": s.step, "t": s.t, "area": next(union_area), "parts": parts})
+            else:
+                sets.append({"step": s.step, "t": s.t, **parts[0]})
         entry["sets"] = sets
         out.append(entry)
     return out

@@ -5,7 +5,8 @@ For a pedestrian, the query vector of its observed chunk (raw space: the time me
 features, standardised; transformer space: its embedding) is assigned to the nearest cluster with
 the space's Annoy index and distance threshold (the paper's rule, ``ClusterIndex.assign``); the
 history is the full chunks of that cluster (``n_clusters`` > 1: the k nearest clusters merged,
-ordered by their nearest member). Options: rotation of every chunk to the pedestrian's heading
+ordered by their nearest member; with ``union: true`` each of them gives its own history and the
+sets are the union of their sets, :mod:`.unions`). Options: rotation of every chunk to the pedestrian's heading
 (docs/method.md §8), a location filter and a heading filter. A query beyond the threshold returns
 ``Selection.none("beyond_threshold")`` and the fallback chain of ``ped_pipeline.selection`` takes it.
 
@@ -112,8 +113,18 @@ class ClusterMethodSettings:
             "m/s²; used wherever the raw space is fitted here (cross-validation)"
         ),
     ] = "standardised"
+    union: Annotated[
+        bool,
+        Field(
+            description="false: the k nearest clusters' chunks are one history (one set per "
+            "step); true: each cluster its own history and set, the answer per step their union "
+            '(docs/selection.md, "Unions")'
+        ),
+    ] = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.union, bool):
+            raise ValueError(f"union must be true or false, got {self.union!r}")
         if isinstance(self.n_clusters, bool) or self.n_clusters < 1:
             raise ValueError(f"n_clusters must be an integer ≥ 1, got {self.n_clusters!r}")
         if self.rotation not in ROTATIONS:
@@ -491,8 +502,22 @@ def select_cluster(method: str, info: InstanceInfo, ctx: FoldContext) -> Selecti
     clusters = nearest_clusters(fitted, vector, settings.n_clusters)
     if not clusters:
         return Selection.none(BEYOND_THRESHOLD)
-    index = np.concatenate([fitted.members.get(c, np.zeros(0, np.int64)) for c in clusters])
-    index = np.unique(index.astype(np.int64))
+    members = [fitted.members.get(c, np.zeros(0, np.int64)) for c in clusters]
+    if settings.union and len(clusters) > 1:  # each cluster its own part of the union
+        parts = [_filtered(np.unique(m.astype(np.int64)), info, ctx, state) for m in members]
+        kept = tuple(p for p in parts if p.reason is None)
+        if not kept:  # the nearest cluster's reason
+            return parts[0]
+        return kept[0] if len(kept) == 1 else Selection(parts=kept)
+    return _filtered(np.unique(np.concatenate(members).astype(np.int64)), info, ctx, state)
+
+
+def _filtered(
+    index: np.ndarray, info: InstanceInfo, ctx: FoldContext, state: MethodState
+) -> Selection:
+    """The chunks ``index`` of the chosen cluster(s) through the method's location and heading
+    filters, with their rotations (or the reason none is left)."""
+    settings = state.settings
     if len(index) == 0:
         return Selection.none(NO_DATA)
     bank = ctx.bank

@@ -13,6 +13,11 @@ intersection (``reachability.cv_by: intersection``) has the reason ``no_own_inte
 
 A reachability failure (an exception of the core, or non-finite sets) is a reason too
 (``reach_error``). No size cap: a huge set is reported, not dropped.
+
+A selection of several *parts* (a union method: each part its own history, docs/selection.md,
+"Unions") runs step 1 on every part: the parts that yield sets form a
+:class:`~.unions.UnionResult` (one part left: that part's sets); only when none does, the chain
+falls back (with the first part's reason), to one set as for any method.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import numpy as np
 from ped_pipeline.reachability import ReachabilityResult
 
 from .history import HistoryBank, rotate_about_start
+from .unions import UnionResult
 
 OK = "ok"
 FALLBACK_HISTORY = "fallback_history"
@@ -40,11 +46,14 @@ class Selection:
     """What a method chose: positions in the fold's history bank, or the reason it chose none.
 
     ``rotation``: optional angle per selected chunk (rad), applied about the chunk's row 0.
+    ``parts``: a union method's selections, one per part (each with its own index and
+    rotation); the sets are then the union of the parts' sets.
     """
 
     index: np.ndarray | None = None
     reason: str | None = None
     rotation: np.ndarray | None = None
+    parts: tuple[Selection, ...] | None = None
 
     @classmethod
     def none(cls, reason: str) -> Selection:
@@ -59,7 +68,7 @@ class Outcome:
 
     status: str
     reason: str | None
-    result: ReachabilityResult | None
+    result: ReachabilityResult | UnionResult | None
     k_selected: int
     k_used: int
     dropped: int
@@ -101,30 +110,18 @@ def run_chain(
     reason = selection.reason
     k_selected = dropped = 0
     if reason is None:
-        index = np.asarray(selection.index if selection.index is not None else [], dtype=np.int64)
-        rotation = selection.rotation
-        if own_intersection_only and len(index):
-            keep = bank.intersection[index] == intersection
-            index = index[keep]
-            rotation = None if rotation is None else np.asarray(rotation)[keep]
-        k_selected = len(index)
-        if rotation is not None:
-            rotation = (
-                np.asarray(rotation)[bank.has_continuation[index]]
-                if mode == "continuation"
-                else rotation
+        own = [
+            _own_sets(
+                part, bank, intersection, mode, reach, own_intersection_only=own_intersection_only
             )
-        history, dropped = bank.history(index, mode)
-        if len(history) == 0:
-            reason = "no_continuation" if dropped else "no_data"
-            if own_intersection_only and not len(bank.of_intersection(intersection)):
-                reason = NO_OWN_HISTORY
-        else:
-            if rotation is not None:
-                history = rotate_about_start(history, rotation)
-            result, reason = _try(reach, history)
-            if result is not None:
-                return Outcome(OK, None, result, k_selected, len(history), dropped)
+            for part in (selection.parts or (selection,))
+        ]
+        k_selected, k_used, dropped = (sum(o[i] for o in own) for i in (2, 3, 4))
+        results = [o[0] for o in own if o[0] is not None]
+        if results:
+            result = results[0] if len(results) == 1 else UnionResult(tuple(results))
+            return Outcome(OK, None, result, k_selected, k_used, dropped)
+        reason = own[0][1]
     history, _ = bank.history(bank.of_intersection(intersection), mode)
     if len(history):
         result, error = _try(reach, history)
@@ -133,3 +130,39 @@ def run_chain(
                 f"{FALLBACK_HISTORY}:{reason}", reason, result, k_selected, len(history), dropped
             )
     return Outcome(f"{FALLBACK_PHYSICS}:{reason}", reason, None, k_selected, 0, dropped)
+
+
+def _own_sets(
+    selection: Selection,
+    bank: HistoryBank,
+    intersection: str,
+    mode: str,
+    reach: Callable[[np.ndarray], ReachabilityResult],
+    *,
+    own_intersection_only: bool,
+) -> tuple[ReachabilityResult | None, str | None, int, int, int]:
+    """Step 1 of the chain for one selection: (sets or None, the reason for none, chunks
+    selected, used, dropped for lack of continuation rows)."""
+    index = np.asarray(selection.index if selection.index is not None else [], dtype=np.int64)
+    rotation = selection.rotation
+    if own_intersection_only and len(index):
+        keep = bank.intersection[index] == intersection
+        index = index[keep]
+        rotation = None if rotation is None else np.asarray(rotation)[keep]
+    k_selected = len(index)
+    if rotation is not None:
+        rotation = (
+            np.asarray(rotation)[bank.has_continuation[index]]
+            if mode == "continuation"
+            else rotation
+        )
+    history, dropped = bank.history(index, mode)
+    if len(history) == 0:
+        reason = "no_continuation" if dropped else "no_data"
+        if own_intersection_only and not len(bank.of_intersection(intersection)):
+            reason = NO_OWN_HISTORY
+        return None, reason, k_selected, 0, dropped
+    if rotation is not None:
+        history = rotate_about_start(history, rotation)
+    result, reason = _try(reach, history)
+    return result, reason, k_selected, len(history) if result is not None else 0, dropped

@@ -17,6 +17,7 @@ from .fallback import OK, Outcome, run_chain
 from .history import anchor_on_pedestrian
 from .physics import physics_sets
 from .rows import result_row, set_metrics
+from .unions import UNION_PARTS, UnionResult
 
 # What the physics bound gives an instance: area (S,), inclusion (S,), gauge (S,), R₀ … R_S or None.
 Bound = tuple[np.ndarray, np.ndarray, np.ndarray, list[Zonotope] | None]
@@ -81,7 +82,8 @@ def predict(
 
     ``physics``: (area (S,), inclusion (S,), gauge (S,), R₀ … R_S or None) of the physics bound
     for this instance, used when the chain ends there. With sets given (``keep_sets``), the row's ``sets``
-    holds the zonotopes R₀ … R_S the method delivered.
+    holds the zonotopes R₀ … R_S the method delivered. A union's row (:mod:`.unions`) also holds
+    its parts of R_1 … R_S (:data:`~.unions.UNION_PARTS`), for its calibrated area.
     """
     start = time.perf_counter()
     outcome = choose(info, ctx, select, len(truth))
@@ -107,6 +109,8 @@ def predict(
         gauge=gauge,
         seconds=time.perf_counter() - start,
     )
+    if isinstance(outcome.result, UnionResult):
+        row[UNION_PARTS] = outcome.result.encoded(len(truth))
     return row if sets is None else {**row, "sets": list(sets)}
 
 
