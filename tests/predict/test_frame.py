@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import logging
 import threading
+from dataclasses import replace
 
 import mlflow  # noqa: F401 (project_parameters imports it; its first import runs `uname`)
 import numpy as np
@@ -18,6 +19,8 @@ from ped_pipeline.encoder import embed_raw_chunks
 from ped_pipeline.predict import Observed, PredictInputError
 from ped_pipeline.predict.frame import HistoryCache, history_cache
 from ped_pipeline.reachability import ReachabilityOptions
+from ped_pipeline.selection.clusters import MethodState
+from ped_pipeline.selection.unions import SetUnion
 
 FEATURES = ["x", "y", "vx", "vy", "ax", "ay"]
 DIRECTIONS = np.random.default_rng(0).normal(size=(32, 2))
@@ -48,9 +51,11 @@ def observed_of(frame: pd.DataFrame) -> list[Observed]:
 
 def assert_same_sets(got, expected) -> None:
     for a, b in zip(got.sets, expected.sets, strict=True):
-        h, g = a.zonotope.support(DIRECTIONS), b.zonotope.support(DIRECTIONS)
-        np.testing.assert_allclose(h, g, rtol=1e-9, atol=1e-9 * abs(g).max())
-        np.testing.assert_allclose(a.zonotope.center, b.zonotope.center, rtol=1e-9, atol=1e-9)
+        assert len(a.parts) == len(b.parts)  # a union method's parts, one by one
+        for x, y in zip(a.parts, b.parts, strict=True):
+            h, g = x.support(DIRECTIONS), y.support(DIRECTIONS)
+            np.testing.assert_allclose(h, g, rtol=1e-9, atol=1e-9 * abs(g).max())
+            np.testing.assert_allclose(x.center, y.center, rtol=1e-9, atol=1e-9)
         assert a.area == pytest.approx(b.area, rel=1e-9, abs=1e-9)
 
 
@@ -65,6 +70,26 @@ def test_a_frame_equals_the_one_at_a_time_path_for_every_method(predictor, sind_
     for a, b in zip(got, expected, strict=True):
         assert a.to_dict(with_sets=False) == b.to_dict(with_sets=False)
         assert a.frame_flag is None
+        assert_same_sets(a, b)
+
+
+def test_a_frame_equals_the_one_at_a_time_path_for_a_union_method(predictor, sind_in_process):
+    # the same predictor, its cluster methods answering the union of the 3 nearest clusters' sets
+    state = {
+        name: replace(s, settings=replace(s.settings, n_clusters=3, union=True))
+        if isinstance(s, MethodState)
+        else s
+        for name, s in predictor.context.state.items()
+    }
+    union = replace(predictor, context=replace(predictor.context, state=state), _lambda_cache={})
+    frame = windows(sind_in_process.tracks, 8)
+    methods = ["raw_clusters"]
+    got = union.predict_frame(frame, methods=methods, level=0.9)
+    expected = union.predict(frame, methods=methods, level=0.9)
+    assert all(a.union for a in expected)
+    assert any(isinstance(s.zonotope, SetUnion) for a in expected for s in a.sets)
+    for a, b in zip(got, expected, strict=True):
+        assert a.to_dict(with_sets=False) == b.to_dict(with_sets=False)
         assert_same_sets(a, b)
 
 

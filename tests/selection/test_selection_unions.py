@@ -74,6 +74,8 @@ def test_a_union_gauge_is_the_smallest_part_gauge():
         assert grown.distance(shapely.Point(point)) < 1e-9
         assert not shrunk.covers(shapely.Point(point))
     assert union.contains(points).tolist() == [True, True, False, True]
+    outline = union.patch(fill=False).get_path()  # the figures draw the union's outline
+    assert shapely.Polygon(outline.vertices[:-1]).area == pytest.approx(6.0)
 
 
 def test_stored_parts_give_the_same_union_at_every_scale():

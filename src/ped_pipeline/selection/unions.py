@@ -19,12 +19,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
 
 from ped_pipeline.reachability import ReachabilityResult, Zonotope
 from ped_pipeline.reachability.zonotope import sorted_directions_batch, stack_2d, vertices_2d
+
+if TYPE_CHECKING:
+    from matplotlib.patches import PathPatch
 
 # The reachable_sets column of a union row: per step k = 1 … S, per part, the flat list
 # [c_x, c_y, d_x1 … d_xp, d_y1 … d_yp] of its centre and distinct generator directions (parallel
@@ -56,6 +60,19 @@ class SetUnion:
         return SetUnion(
             tuple(Zonotope._trusted(z.center, factor * z.generators) for z in self.parts)
         )
+
+    def patch(self, **kwargs: Any) -> PathPatch:
+        """A ``matplotlib.patches.PathPatch`` of the union's outline (every ring of
+        :meth:`geometry`, holes included); keyword arguments go to it."""
+        from matplotlib.patches import PathPatch
+        from matplotlib.path import Path
+
+        polygons = shapely.get_parts(self.geometry())
+        rings = [r for p in polygons for r in (p.exterior, *p.interiors) if not p.is_empty]
+        if not rings:  # no part has area: an empty path
+            return PathPatch(Path(np.zeros((0, 2))), **kwargs)
+        path = Path.make_compound_path(*(Path(np.asarray(r.coords), closed=True) for r in rings))
+        return PathPatch(path, **kwargs)
 
     def geometry(self) -> shapely.Geometry:
         """The union as a shapely geometry (a polygon, possibly with holes, or a multipolygon);
