@@ -106,3 +106,28 @@ def test_resampled_union_areas_with_unit_weights_are_the_calibrated_areas():
         for lam, n in at.items()
     )  # fmt: skip
     assert area[0, 0] == pytest.approx(expected, rel=1e-12) and area[1, 0] == np.inf
+
+
+def test_resampled_areas_of_a_method_with_union_and_single_set_rows():
+    # fold 0's first instance fell back (one zonotope, area 2.0): λ²·area; the others are unions
+    table = with_parts(hand_table(), lambda a: [square(0, 0, 1.0), square(0.7, 0.4, 0.8)])
+    a = table[(table["method"] == "a") & (table["step"] == 1)].assign(
+        base_track=lambda t: t["track_id"].str.replace(r"~\d+$", "", regex=True)
+    )
+    single = a["instance_id"] == a["instance_id"].iloc[0]
+    a[PARTS] = [None if s else p for s, p in zip(single, a[PARTS], strict=True)]
+    tracks = pd.Index(sorted(a["base_track"].unique()))
+    ones = (tracks, np.ones((1, len(tracks))))
+    parts = [(a[a["fold"] != f], ones, a[a["fold"] == f], ones) for f in range(3)]
+    _, _, area = _resampled_calibration(parts, [0.5])
+
+    def union_area(lam):
+        return shapely.union_all(
+            [scaled_box(square(0, 0, 1.0), lam), scaled_box(square(0.7, 0.4, 0.8), lam)]
+        ).area
+
+    # fold 0 (λ 0.7): one single set and two unions; fold 1 (0.7): three unions; fold 2 (0.6)
+    expected = 0.7**2 * 2.0 + 5 * union_area(0.7) + 3 * union_area(0.6)
+    assert area[0, 0] == pytest.approx(expected, rel=1e-12)
+    _, rows = calibrate(a.drop(columns="base_track"), [0.5])
+    assert rows["calibrated_area"].sum() == pytest.approx(expected, rel=1e-12)
