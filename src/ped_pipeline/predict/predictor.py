@@ -49,6 +49,7 @@ from ped_pipeline.selection.methods import methods as method_table
 from ped_pipeline.selection.oracle import UNAVAILABLE, label_chunk_values
 from ped_pipeline.selection.regions import Regions
 from ped_pipeline.selection.settings import CONTEXT, LABELING, PHYSICS, ReachabilityConfig
+from ped_pipeline.selection.unions import SetUnion
 from ped_pipeline.trajectories import FEATURES
 from ped_pipeline.trajectories.context import UNKNOWN, ContextMap, ContextSettings, live_context
 
@@ -334,7 +335,7 @@ class Predictor:
         info: InstanceInfo,
         name: str,
         outcome: Outcome,
-        sets: Sequence[Zonotope],
+        sets: Sequence[Zonotope | SetUnion],
         assignment: tuple[tuple[int, ...], float | None],
         lambdas: Mapping[str, np.ndarray],
         calibration: Calibration,
@@ -367,6 +368,7 @@ class Predictor:
             new_intersection=not self.has_history(info.intersection),
             frame_flag=frame_flag,
             context=None if info.context is None else dict(info.context),
+            union=self.is_union(name),
         )
 
     def _scale(
@@ -418,6 +420,12 @@ class Predictor:
                 if len(rows) >= self.steps
             }
         return self._lambda_cache[key]
+
+    def is_union(self, name: str) -> bool:
+        """Whether method ``name`` answers unions of parts (a cluster method with ``union:
+        true``, docs/selection.md "Unions")."""
+        state = self.context.state.get(name)
+        return isinstance(state, MethodState) and state.settings.union
 
     def predict_frame(
         self,
@@ -674,10 +682,15 @@ def _level_value(level: Any) -> float:
     return value
 
 
-def _scaled(zonotope: Zonotope, lambdas: np.ndarray | None, k: int) -> Zonotope:
-    """R_k scaled by λ_k about its centre (∞: the whole plane, reported as such by the caller)."""
+def _scaled(
+    zonotope: Zonotope | SetUnion, lambdas: np.ndarray | None, k: int
+) -> Zonotope | SetUnion:
+    """R_k scaled by λ_k about its centre, a union's parts each about its own (∞: the whole
+    plane, reported as such by the caller)."""
     if lambdas is None:
         return zonotope
+    if isinstance(zonotope, SetUnion):
+        return zonotope.scaled(lambdas[k - 1])
     return Zonotope._trusted(zonotope.center, lambdas[k - 1] * zonotope.generators)
 
 
