@@ -249,6 +249,24 @@ calibration_sets:
       layer: model_output
       preview: false  # array columns (per-step lists): kedro-viz cannot serialise them
 
+# Locally adaptive calibration (calibration.adaptive, docs/calibration.md): the difficulty models
+# d_k(x) by fold label (fitted on train tracks only; {} when disabled) and every calibrated
+# instance's d_k(x) under its fold's model (instance_id, fold, difficulty_per_step).
+difficulty_models:
+  type: ped_pipeline.datasets.atomic.PickleDataset
+  filepath: ${globals:data_root}/07_model_output/difficulty_models.pkl
+  metadata:
+    kedro-viz:
+      layer: model_output  # fitted after reachable_sets (model_output): layers never go back
+
+calibration_difficulty:
+  type: ped_pipeline.datasets.atomic.ParquetDataset
+  filepath: ${globals:data_root}/07_model_output/calibration_difficulty.parquet
+  metadata:
+    kedro-viz:
+      layer: model_output
+      preview: false  # array column (per-step list)
+
 # Calibration (docs/calibration.md): λ per method, level, step and fold (fold "all" for new
 # pedestrians with CV, "validation" without), its summary pooled over folds, metrics, the
 # coverage-area figure, Table I at equal coverage.

@@ -21,6 +21,7 @@ from kedro_datasets.json import JSONDataset as _JSONDataset
 from kedro_datasets.matplotlib import MatplotlibDataset as _MatplotlibDataset
 from kedro_datasets.pandas import CSVDataset as _CSVDataset
 from kedro_datasets.pandas import ParquetDataset as _ParquetDataset
+from kedro_datasets.pickle import PickleDataset as _PickleDataset
 from kedro_datasets.text import TextDataset as _TextDataset
 
 
@@ -101,3 +102,7 @@ class TextDataset(AtomicWrites, _TextDataset):
 
 class MatplotlibDataset(AtomicWrites, _MatplotlibDataset):
     """``matplotlib.MatplotlibDataset``, saved atomically."""
+
+
+class PickleDataset(AtomicWrites, _PickleDataset):
+    """``pickle.PickleDataset``, saved atomically."""

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import field
 from typing import Annotated
 
 import numpy as np
@@ -46,6 +47,100 @@ TARGETS = (PER_STEP, WHOLE_PATH)
 
 
 # ---------------------------------------------------------------------------------- settings
+ADAPTIVE_FEATURES = (
+    "speed",
+    "acceleration",
+    "heading_change",
+    "window_speed",
+    "signal_state",
+    "signal_age_s",
+    "region",
+    "crosswalk_remaining_m",
+    "motion",
+    "time_standing_s",
+)
+
+
+@section("calibration.adaptive")
+class AdaptiveSettings:
+    """``calibration.adaptive``: locally adaptive calibration (:mod:`.adaptive`): every gauge
+    divided by a difficulty d_k(x) fitted on train tracks, λ from the normalised gauges."""
+
+    enabled: Annotated[
+        bool,
+        Field(
+            description="false: plain calibration only; true: also every method as "
+            "<method>_adaptive, reported beside the plain one"
+        ),
+    ] = False
+    features: Annotated[
+        tuple[str, ...],
+        Field(
+            description="causal features at t0 of the difficulty model: observed motion (speed, "
+            "acceleration, heading_change, window_speed) and chunk_context columns"
+        ),
+    ] = ADAPTIVE_FEATURES
+    v0_rows: Annotated[
+        int, Field(description="rows of the causal velocity of the features and the residual")
+    ] = 8
+    floor_m: Annotated[
+        float, Field(description="m added to the residual before its log (d_k ≥ about this)")
+    ] = 0.05
+    quantiles: Annotated[
+        tuple[float, ...],
+        Field(
+            description="candidate conditional quantiles of the residual that d_k(x) predicts "
+            "(0.5: the median); the inner selection on the train tracks picks one"
+        ),
+    ] = (0.5, 0.9)
+    exponents: Annotated[
+        tuple[float, ...],
+        Field(
+            description="candidate exponents γ: the gauges are divided by d_k(x)^γ (0: plain "
+            "calibration, 1: full normalisation); the inner selection picks one"
+        ),
+    ] = (0.0, 0.25, 0.5, 0.75, 1.0)
+    selection_level: Annotated[
+        float, Field(description="the coverage level of the inner selection's objective")
+    ] = 0.95
+    inner_folds: Annotated[
+        int, Field(description="folds by track of the inner selection on the train tracks")
+    ] = 3
+    step_stride: Annotated[
+        int, Field(description="the model is fitted at every step_stride-th step and the last")
+    ] = 3
+    max_iter: Annotated[int, Field(description="boosting iterations")] = 200
+    learning_rate: Annotated[float, Field(description="boosting learning rate")] = 0.05
+    max_leaf_nodes: Annotated[int, Field(description="leaves per tree")] = 15
+    min_samples_leaf: Annotated[int, Field(description="fewest training rows in a leaf")] = 40
+    seed: Annotated[int, Field(description="the boosting's random state")] = 0
+
+    def __post_init__(self) -> None:
+        unknown = set(self.features) - set(ADAPTIVE_FEATURES)
+        if unknown or not self.features:
+            raise ValueError(
+                f"calibration.adaptive.features must name some of {ADAPTIVE_FEATURES}, got "
+                f"{list(self.features)}"
+            )
+        if not self.quantiles or not all(
+            0 < q < 1 for q in (*self.quantiles, self.selection_level)
+        ):
+            raise ValueError(
+                "calibration.adaptive.quantiles and selection_level must lie in (0, 1), got "
+                f"{list(self.quantiles)}, {self.selection_level}"
+            )
+        if not self.exponents or min(self.exponents) < 0 or self.inner_folds < 2:
+            raise ValueError(
+                "calibration.adaptive.exponents must be ≥ 0 (at least one) and inner_folds ≥ 2, "
+                f"got {list(self.exponents)}, {self.inner_folds}"
+            )
+        if self.floor_m <= 0 or self.step_stride < 1 or self.v0_rows < 1:
+            raise ValueError(
+                "calibration.adaptive: floor_m must be > 0, step_stride and v0_rows ≥ 1, got "
+                f"{self.floor_m}, {self.step_stride}, {self.v0_rows}"
+            )
+
+
 @section("calibration")
 class CalibrationSettings:
     """The ``calibration:`` parameters (conf/base/parameters_calibration.yml)."""
@@ -85,6 +180,13 @@ class CalibrationSettings:
             "pooled λ where too few), reported per group beside the pooled"
         ),
     ] = None
+    adaptive: Annotated[
+        AdaptiveSettings,
+        Field(
+            description="locally adaptive calibration (enabled: also every method as "
+            "<method>_adaptive, its gauges ÷ a difficulty fitted on train tracks)"
+        ),
+    ] = field(default_factory=AdaptiveSettings)
     flag_min_instances: Annotated[
         int, Field(description="a context group is flagged from this many instances on")
     ] = 50

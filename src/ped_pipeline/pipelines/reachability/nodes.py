@@ -9,6 +9,13 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from ped_pipeline.constants import DT
+from ped_pipeline.evaluation.adaptive import (
+    DIFFICULTY_COLUMNS,
+    difficulty_table,
+    difficulty_tracks,
+    fit_fold_difficulties,
+    with_adaptive,
+)
 from ped_pipeline.evaluation.calibration import CalibrationSettings
 from ped_pipeline.evaluation.calibration_report import (
     calibration_report,
@@ -134,17 +141,62 @@ def summarise_reachable_sets(
     return report, table, markdown, metrics
 
 
+def fit_calibration_difficulty(
+    reachable_sets: pd.DataFrame,
+    calibration_sets: pd.DataFrame,
+    chunk_context: pd.DataFrame,
+    calibration_parameters: dict,
+    method_resources: MethodResources,
+) -> tuple[dict, pd.DataFrame]:
+    """With ``calibration.adaptive.enabled``: the difficulty models by fold label, each fitted on its
+    train tracks only (``evaluation.adaptive.difficulty_tracks``), and every calibrated instance's
+    d_k(x) under its fold's model: the out-of-fold ``reachable_sets`` (CV) or the validation and
+    test rows of ``calibration_sets`` (no CV). Disabled: ``{}`` and an empty table."""
+    adaptive = CalibrationSettings.from_params(calibration_parameters).adaptive
+    if not adaptive.enabled:
+        return {}, pd.DataFrame({c: pd.Series(dtype=object) for c in DIFFICULTY_COLUMNS})
+    resources = method_resources
+    dt = resources.settings.options.dt
+    per_fold = resources.settings.cv_folds is not None
+    rows = reachable_sets if per_fold else calibration_sets
+    tracks = difficulty_tracks(resources.instances, resources.track_split, resources.settings)
+    models = fit_fold_difficulties(
+        resources.instances, resources.chunks, chunk_context, tracks, settings=adaptive, dt=dt
+    )
+    for label, model in models.items():
+        logger.info(
+            "difficulty model %s: fitted on %d train tracks, quantile %g, exponent %g "
+            "(inner selection, area ÷ plain: %s)",
+            label,
+            len(model.tracks),
+            model.quantile,
+            model.exponent,
+            model.selection["objective"].round(3).tolist(),
+        )
+    table = difficulty_table(
+        models, rows, resources.instances, resources.chunks, chunk_context, dt=dt, per_fold=per_fold
+    )
+    return models, table
+
+
 def calibrate_methods(
     reachable_sets: pd.DataFrame,
     calibration_sets: pd.DataFrame,
     calibration_parameters: dict,
     method_resources: MethodResources,
+    calibration_difficulty: pd.DataFrame | None = None,
 ) -> tuple[pd.DataFrame, pd.DataFrame, str, dict, Figure]:
     """Calibration of every method (docs/calibration.md): the λ table, the summary as CSV and
     Markdown, MLflow metrics and the coverage-area figure at 4.8 s. With ``cv_folds``
     cross-conformal over the folds of ``reachable_sets``; without, split conformal on
-    ``calibration_sets`` (λ from the validation tracks, applied to the test tracks)."""
+    ``calibration_sets`` (λ from the validation tracks, applied to the test tracks). With
+    ``calibration_difficulty`` rows (``calibration.adaptive.enabled``) every method also as
+    ``<method>_adaptive``, its gauges divided by the instance's difficulty."""
     settings = method_resources.settings
+    if calibration_difficulty is not None and not calibration_difficulty.empty:
+        reachable_sets = with_adaptive(reachable_sets, calibration_difficulty)
+        if settings.cv_folds is None:
+            calibration_sets = with_adaptive(calibration_sets, calibration_difficulty)
     notes = []
     if (
         "transformer_clusters" in settings.methods

@@ -1,7 +1,7 @@
 """reachability: regions → oracle labels; tracks → instances; method_resources (the registry adds
-its node) → reachable_sets → summary and calibration (without CV on calibration_sets, train-only
-history) → the equal-coverage Table I, the calibration per place and the constant-velocity
-ADE / FDE per place."""
+its node) → reachable_sets → summary, the difficulty of adaptive calibration (fitted on train
+tracks) and calibration (without CV on calibration_sets, train-only history) → the equal-coverage
+Table I, the calibration per place and the constant-velocity ADE / FDE per place."""
 
 from kedro.pipeline import Node, Pipeline
 
@@ -15,6 +15,7 @@ from .nodes import (
     compute_reachable_sets,
     constant_velocity_errors,
     equal_coverage_table_i,
+    fit_calibration_difficulty,
     label_history_chunks,
     summarise_reachable_sets,
 )
@@ -72,12 +73,25 @@ def create_pipeline(demo_regions: bool = False, **kwargs) -> Pipeline:
                 name="summarise_reachable_sets_node",
             ),
             Node(
+                fit_calibration_difficulty,
+                inputs=[
+                    "reachable_sets",
+                    "calibration_sets",
+                    "chunk_context",
+                    "params:calibration",
+                    "method_resources",
+                ],
+                outputs=["difficulty_models", "calibration_difficulty"],
+                name="fit_calibration_difficulty_node",
+            ),
+            Node(
                 calibrate_methods,
                 inputs=[
                     "reachable_sets",
                     "calibration_sets",
                     "params:calibration",
                     "method_resources",
+                    "calibration_difficulty",
                 ],
                 outputs=[
                     "calibration",
