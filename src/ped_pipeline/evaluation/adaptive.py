@@ -125,6 +125,8 @@ class DifficultyModel:
     Attributes:
         settings: the ``calibration.adaptive`` it was fitted with.
         estimator: the boosted trees on (features, k) → log(residual + floor), at ``quantile``.
+        columns: the features it reads: those with a known value in training (an all-NaN one,
+            e.g. a context column of data without context, carries nothing and is left out).
         categories: every categorical feature's training values (others read as missing).
         steps: the horizon S.
         tracks: the tracks it was fitted on (sorted), for the reports and the leak checks.
@@ -137,6 +139,7 @@ class DifficultyModel:
 
     settings: AdaptiveSettings
     estimator: HistGradientBoostingRegressor
+    columns: tuple[str, ...]
     categories: dict[str, tuple[str, ...]]
     steps: int
     tracks: tuple[str, ...]
@@ -147,7 +150,8 @@ class DifficultyModel:
     def predict(self, features: pd.DataFrame) -> np.ndarray:
         """(N, steps) difficulties d_k(x) > 0 of ``features`` (:func:`difficulty_features`)."""
         steps = np.arange(1, self.steps + 1)
-        log_d = self.estimator.predict(_design(features, steps, self.categories))
+        design = _design(features[list(self.columns)], steps, self.categories)
+        log_d = self.estimator.predict(design)
         return np.exp(self.exponent * log_d.reshape(len(features), self.steps))
 
 
@@ -252,6 +256,7 @@ def fit_difficulty(
         raise ValueError("calibration.adaptive: no train instance to fit the difficulty on")
     stride = settings.step_stride
     steps = np.unique(np.r_[np.arange(stride, horizon + 1, stride), horizon])
+    features = features.loc[:, features.notna().any(axis=0).to_numpy()]
     categories = {
         name: tuple(sorted(set(features[name])))
         for name in features
@@ -279,6 +284,7 @@ def fit_difficulty(
     return DifficultyModel(
         settings,
         estimator,
+        tuple(features.columns),
         categories,
         horizon,
         tuple(sorted(set(track_ids))),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ from ped_pipeline.pipelines.reachability import create_pipeline
 from ped_pipeline.pipelines.reachability.nodes import (
     build_intersection_regions,
     calibrate_methods,
+    fit_calibration_difficulty,
     summarise_reachable_sets,
 )
 from ped_pipeline.reachability.zonotope import GAUGE_INSIDE_TOL
@@ -159,6 +161,7 @@ def _run_stage(**overrides) -> dict:
             "reachability_metrics",
             "reachability_summary_markdown",
             "reachability_instances",
+            "method_resources",
             "calibration_sets",
             *CALIBRATION_OUTPUTS,
         )
@@ -346,6 +349,48 @@ def test_cv_by_intersection_calibrates_each_intersection_on_the_other_only(inter
     merged = before.merge(after, on=["method", "level", "step", "fold"], suffixes=("", "_scaled"))
     changchun = merged[merged["fold"] == "0"]
     assert np.array_equal(changchun["lambda"], changchun["lambda_scaled"])
+    chongqing = merged[merged["fold"] == "1"]
+    assert (chongqing["lambda_scaled"] > chongqing["lambda"]).any()
+
+
+@pytest.mark.integration  # fits six difficulty models on the SinD sample
+def test_cv_by_intersection_adaptive_calibration_never_fits_on_the_calibrated_intersection(
+    intersection_run,
+):
+    """The leak test above, extended to calibration.adaptive: Changchun's (fold 0) difficulty
+    is fitted without its tracks (moving their futures changes none of its d_k(x)), and its
+    adaptive λ does not move when Changchun's own gauges do."""
+    results, resources = intersection_run["reachable_sets"], intersection_run["method_resources"]
+    adaptive = {"enabled": True, "quantiles": [0.5], "exponents": [1.0], "max_iter": 20}
+    params = {**CALIBRATION["calibration"], "resamples": 1, "adaptive": adaptive}
+    context = pd.DataFrame(columns=list(CONTEXT_COLUMNS))  # no context known: motion only
+    none = pd.DataFrame()
+    models, difficulty = fit_calibration_difficulty(results, none, context, params, resources)
+    split = intersection_run["track_split"]
+    changchun = set(split["track_id"][split["intersection"] == "Changchun"])
+    assert set(models) == {"0", "1", "all"} and not changchun & set(models["0"].tracks)
+    instances = resources.instances.copy()
+    own = instances["track_id"].isin(changchun).to_numpy()
+    instances.loc[own, "truth_x"] = instances.loc[own, "truth_x"].map(lambda v: np.asarray(v) + 5)
+    moved = replace(resources, instances=instances)
+    _, moved_difficulty = fit_calibration_difficulty(results, none, context, params, moved)
+    d, d_moved = (
+        np.stack(t["difficulty_per_step"].to_numpy()) for t in (difficulty, moved_difficulty)
+    )
+    fold_zero = (difficulty["fold"] == "0").to_numpy()
+    assert fold_zero.any() and np.array_equal(d[fold_zero], d_moved[fold_zero])
+    assert not np.allclose(d[~fold_zero], d_moved[~fold_zero])  # Chongqing's saw Changchun's
+    scaled = results.copy()
+    scaled_rows = (scaled["intersection"] == "Changchun").to_numpy()
+    scaled.loc[scaled_rows, "gauge_per_step"] = scaled.loc[scaled_rows, "gauge_per_step"].map(
+        lambda g: [10 * x for x in g]
+    )
+    before = calibrate_methods(results, none, params, resources, difficulty)[0]
+    after = calibrate_methods(scaled, none, params, resources, difficulty)[0]
+    merged = before.merge(after, on=["method", "level", "step", "fold"], suffixes=("", "_scaled"))
+    merged = merged[merged["method"] == "physics_adaptive"]
+    changchun_lambda = merged[merged["fold"] == "0"]
+    assert np.array_equal(changchun_lambda["lambda"], changchun_lambda["lambda_scaled"])
     chongqing = merged[merged["fold"] == "1"]
     assert (chongqing["lambda_scaled"] > chongqing["lambda"]).any()
 
