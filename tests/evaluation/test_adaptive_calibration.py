@@ -15,6 +15,7 @@ from scipy.stats import norm
 from ped_pipeline.evaluation.adaptive import (
     ADAPTIVE_SUFFIX,
     adaptive_sets,
+    difficulty_features,
     difficulty_table,
     difficulty_tracks,
     fit_difficulty,
@@ -217,6 +218,11 @@ def test_adaptive_sets_need_a_difficulty_per_instance_and_step():
         )
     with pytest.raises(ValueError, match="calibration.adaptive.features must name"):
         AdaptiveSettings(features=("colour",))
+    one = pd.DataFrame({"instance_id": ["a#0"], "chunk_id": ["a#0"]})
+    values = {"a#0": np.zeros((50, 2))}
+    no_region = pd.DataFrame({"chunk_id": ["a#0"], "motion": ["walking"]})
+    with pytest.raises(ValueError, match=r"names \['region'\], which chunk_context lacks"):
+        difficulty_features(one, values, no_region, AdaptiveSettings(features=("region",)), DT)
 
 
 def test_coverage_holds_on_an_exchangeable_heteroscedastic_example():

@@ -1,11 +1,13 @@
 """Locally adaptive calibration (docs/calibration.md, "Locally adaptive calibration").
 
 A set's size should follow how hard its pedestrian is to predict (a standing pedestrian may start
-walking, a walker may stop). Each instance gets a *difficulty* d_k(x) > 0 per step k: the
-predicted median of its constant-velocity residual |p_{t0+k} − p0 − k·dt·v0| (v0 the causal
-backward difference), from causal features at t0 (:func:`difficulty_features`), by one
-scikit-learn model with k as a feature (:func:`fit_difficulty`, fitted on the log residual with
-an L1 loss, so d_k is the conditional median). The method's gauge g is divided by d_k(x); λ_k is
+walking, a walker may stop). Each instance gets a *difficulty* d_k(x) > 0 per step k: a
+predicted conditional quantile of its constant-velocity residual |p_{t0+k} − p0 − k·dt·v0| (v0
+the causal backward difference) raised to an exponent γ, from causal features at t0
+(:func:`difficulty_features`), by one scikit-learn model with k as a feature
+(:func:`fit_difficulty`: boosted trees, pinball loss on the log residual). The quantile and γ
+are chosen on the model's own train tracks by an inner cross-fit (:func:`select_difficulty`;
+γ = 0 is plain calibration). The method's gauge g is divided by d_k(x); λ_k is
 calibrated on the normalised gauges by the same conformal code, and a test set is scaled by
 λ_k·d_k(x) about its centre: it covers iff g / d_k(x) ≤ λ_k, its area is (λ_k·d_k(x))² × the
 set's. :func:`adaptive_sets` writes exactly that as ``reachable_sets`` rows of a method
@@ -59,8 +61,8 @@ def difficulty_features(
     dt: float,
 ) -> pd.DataFrame:
     """The model's features of every instance at its t0 (one row per instance, in order), from
-    its observed chunk's positions (``chunk_values``: chunk id → (L, ≥ 2) rows, :func:`~ped_pipeline
-    .selection.instances.observed_chunks`) and its ``chunk_context`` row (instance id = chunk id;
+    its observed chunk's positions (``chunk_values``: chunk id → (L, ≥ 2) rows, as
+    ``observed_chunks`` gives them) and its ``chunk_context`` row (instance id = chunk id;
     none: ``unknown`` / NaN). Nothing after t0: ``speed`` |v0| with v0 the backward difference
     over ``v0_rows``, ``acceleration`` the change of speed from the ``v0_rows`` before, per
     second, ``heading_change`` the turn (rad, |wrapped|) between the first and the last ``v0_rows``
@@ -88,6 +90,12 @@ def difficulty_features(
         "heading_change": np.where(slow, np.nan, turn),
         "window_speed": np.hypot(*(past[:, -1] - past[:, 0]).T) / ((length - 1) * dt),
     }
+    missing = set(settings.features) - set(MOTION_FEATURES) - set(chunk_context.columns)
+    if missing:
+        raise ValueError(
+            f"calibration.adaptive.features names {sorted(missing)}, which chunk_context lacks "
+            f"(it has {sorted(chunk_context.columns)})"
+        )
     context = chunk_context.drop_duplicates("chunk_id").set_index("chunk_id")
     joined = context.reindex(instances["instance_id"].to_numpy())
     out = {}
