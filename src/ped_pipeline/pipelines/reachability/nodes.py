@@ -194,9 +194,10 @@ def calibrate_methods(
     ``<method>_adaptive``, its gauges divided by the instance's difficulty."""
     settings = method_resources.settings
     if calibration_difficulty is not None and not calibration_difficulty.empty:
-        reachable_sets = with_adaptive(reachable_sets, calibration_difficulty)
-        if settings.cv_folds is None:
+        if settings.cv_folds is None:  # split conformal reads calibration_sets only
             calibration_sets = with_adaptive(calibration_sets, calibration_difficulty)
+        else:
+            reachable_sets = with_adaptive(reachable_sets, calibration_difficulty)
     notes = []
     if (
         "transformer_clusters" in settings.methods
