@@ -390,6 +390,27 @@ displacement_errors_markdown:
     kedro-viz:
       layer: reporting
 
+# ADE / FDE of every method's set centres beside constant velocity (docs/calibration.md, "Learned centre").
+centre_errors:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: ped_pipeline.datasets.atomic.CSVDataset
+    filepath: ${globals:data_root}/08_reporting/centre_errors.csv
+    save_args:
+      index: false
+  metadata:
+    kedro-viz:
+      layer: reporting
+
+centre_errors_markdown:
+  type: kedro_mlflow.io.artifacts.MlflowArtifactDataset
+  dataset:
+    type: ped_pipeline.datasets.atomic.TextDataset
+    filepath: ${globals:data_root}/08_reporting/centre_errors.md
+  metadata:
+    kedro-viz:
+      layer: reporting
+
 # ---------------------------------------------------------------- demo_data
 # The embedded demo (docs/demo_data.md), written to the demo folder by the demo pipelines only
 # (`kedro run --pipelines=demo`); its recordings are raw_recordings, so raw_dir must be that folder.

@@ -1,7 +1,7 @@
 # Reachable sets of the methods that need no learning: baseline, labeling oracle, physics bound
 # (docs/selection.md), and the cluster methods (docs/evaluation.md).
 reachability:
-  methods: [baseline, labeling, raw_clusters, transformer_clusters, physics]   # names of the method table (+ all_history) and physics
+  methods: [baseline, labeling, raw_clusters, transformer_clusters, physics]   # names of the method table (+ all_history), physics, learned_centre
   history: matched        # matched: the selected chunk itself (the paper; chosen on SinD train + validation tracks (docs/calibration.md "Settings chosen")); continuation: the 50 rows after its end
   steps: 48               # R_1..R_48 = 4.8 s ahead of p0
   intersections: null     # evaluate only these intersections' tracks (null: all)
@@ -23,6 +23,10 @@ reachability:
     a_max: 0.5            # m/s^2 per axis, or auto: smallest a_max reaching `target` at 4.8 s
     target: 0.95          # on the validation tracks' instances (auto only)
     frame: axis           # axis: acceleration box on the world axes; heading: turned to the pedestrian's heading
+  learned_centre:         # method learned_centre: the physics box centred on a forecast (docs/method.md "Learned centre")
+    alpha: 300.0          # ridge penalty (standardised features; chosen on SinD train -> validation ADE)
+    lags: [1, 2, 4, 8, 16, 32, 49]   # observed rows before p0 whose positions (from p0) are features
+    heading_rows: 8       # rows of the causal velocity that set the heading frame
   regions:                # regions derived from lanelet2 maps
     sidewalk_width: 8.0   # m, band around the carriageway (reference code)
     crosswalk_margin: 1.5 # m, map crosswalks widened into the road

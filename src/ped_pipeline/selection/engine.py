@@ -28,11 +28,12 @@ from ped_pipeline.reachability import ReachabilityOptions
 from .context import FoldContext, Method, instance_infos
 from .folds import calibration_plan, fold_bank, plan_folds, prepare_fold
 from .instances import instance_arrays, observed_chunks
+from .learned_centre import learned_bounds
 from .oracle import UNAVAILABLE
 from .physics import fold_bounds, physics_sets, resolve_a_max, sets_velocity
 from .prediction import choose, deliver, predict, predict_instance
 from .rows import ordered_rows, physics_row, set_metrics
-from .settings import LABELING, PHYSICS, SelectionSettings
+from .settings import LABELING, LEARNED_CENTRE, PHYSICS, SelectionSettings
 
 # The engine's documented names, defined in its parts.
 __all__ = [
@@ -123,13 +124,31 @@ def run_methods(
                 physics_row(info, PHYSICS, b, a_max)
                 for info, b in zip(fold_infos, bounds, strict=True)
             ]
-        if not table:
+        learned = LEARNED_CENTRE in settings.methods
+        if not table and not learned:
             bar.update(len(at))
             continue
         evaluated_tracks = evaluated["track_id"].to_numpy()[at]
         bank = fold_bank(
             chunks, history_tracks, label_series, evaluated_tracks, whole_pedestrians=calibration
         )
+        if learned:
+            centred = learned_bounds(
+                fold_infos,
+                truth[at],
+                bank,
+                a_max,
+                options=options,
+                settings=settings,
+                keep_sets=keep_sets,
+            )
+            rows += [
+                physics_row(info, LEARNED_CENTRE, b, a_max)
+                for info, b in zip(fold_infos, centred, strict=True)
+            ]
+        if not table:
+            bar.update(len(at))
+            continue
         ctx = prepare_fold(
             FoldContext(fold=fold, bank=bank, settings=settings, options=options), table
         )

@@ -106,12 +106,14 @@ def physics_gauge(
     x0_generators=PAPER_X0,
     frame: str = "axis",
     heading: np.ndarray | None = None,
+    path: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Gauge (N, S) of the truth in R_1 … R_S (:func:`~ped_pipeline.reachability.zonotope.gauge_2d`)
     and the exact areas: (S,) in the ``axis`` frame (one shape for all), (N, S) in ``heading``.
 
     ``frame``: ``axis`` | ``heading`` (needs ``heading`` (N,) in rad, e.g.
-    :func:`~ped_pipeline.selection.history.heading` of the observed chunk).
+    :func:`~ped_pipeline.selection.history.heading` of the observed chunk). ``path``: the centres'
+    displacement from p₀ (N, S, 2) instead of v₀·t (the ``learned_centre`` method).
     """
     n, steps = truth.shape[:2]
     turned = _frame_heading(frame, heading)
@@ -119,7 +121,9 @@ def physics_gauge(
         steps, a_max, dt=dt, x0_generators=x0_generators, heading=turned
     )
     t = np.arange(1, steps + 1) * dt
-    centres = p0[:, None, :] + v0[:, None, :] * t[None, :, None]  # (N, S, 2)
+    if path is None:
+        path = v0[:, None, :] * t[None, :, None]
+    centres = p0[:, None, :] + path  # (N, S, 2)
     gauge = gauge_2d(centres, generators, truth) if n else np.zeros((0, steps))
     return gauge, area_2d(generators)
 
@@ -234,18 +238,21 @@ def physics_sets(
     steps: int,
     options: ReachabilityOptions,
     settings: SelectionSettings,
+    *,
+    path: np.ndarray | None = None,
 ) -> list[Zonotope]:
     """The physics bound's zonotopes R₀ … R_S of one instance (drawn, and the predictor's), with the v₀ and
-    frame of its gauges."""
+    frame of its gauges; ``path`` (S, 2): the centres' displacement from p₀ instead of v₀·t."""
     x0 = np.asarray(options.x0_generators, dtype=np.float64)
     turned = np.array([info.heading]) if settings.physics_frame == "heading" else None
     generators = physics_generators(
         steps, a_max, dt=options.dt, x0_generators=x0, heading=turned
     ).reshape(steps, 2, -1)
-    v0 = info.v0 if info.v0_sets is None else info.v0_sets
-    t = np.arange(1, steps + 1) * options.dt
+    if path is None:
+        v0 = info.v0 if info.v0_sets is None else info.v0_sets
+        path = v0[None, :] * (np.arange(1, steps + 1) * options.dt)[:, None]
     return [Zonotope(info.p0, x0)] + [
-        Zonotope(info.p0 + v0 * tk, g) for tk, g in zip(t, generators, strict=True)
+        Zonotope(info.p0 + d, g) for d, g in zip(path, generators, strict=True)
     ]
 
 
@@ -257,27 +264,39 @@ def fold_bounds(
     settings: SelectionSettings,
     *,
     keep_sets: bool,
-) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, list[Zonotope] | None]]:
+    paths: np.ndarray | None = None,
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, list[Zonotope] | None, np.ndarray]]:
     """The physics bound of a fold's instances (truth (N, S, 2)), computed for all at once: per
-    instance (area (S,), inclusion (S,), gauge (S,), R₀ … R_S with ``keep_sets``, else None)."""
+    instance (area (S,), inclusion (S,), gauge (S,), R₀ … R_S with ``keep_sets``, else None, the
+    distance of its centres to the truth (S,)).
+    ``paths`` (N, S, 2): the box centred on p₀ + these displacements instead of p₀ + v₀·t."""
+    p0 = np.array([info.p0 for info in infos]).reshape(-1, 2)
+    v0 = np.array([info.v0_sets for info in infos]).reshape(-1, 2)
+    if paths is None:
+        paths = v0[:, None, :] * (np.arange(1, truth.shape[1] + 1) * options.dt)[None, :, None]
     gauge, area = physics_gauge(
-        np.array([info.p0 for info in infos]),
-        np.array([info.v0_sets for info in infos]),
+        p0,
+        v0,
         truth,
         a_max,
         dt=options.dt,
         x0_generators=np.asarray(options.x0_generators),
         frame=settings.physics_frame,
         heading=np.array([info.heading for info in infos]),
+        path=paths,
     )
     area = np.broadcast_to(area, gauge.shape)  # (S,) on the world axes, (N, S) by heading
     inside = gauge <= 1.0 + GAUGE_INSIDE_TOL
+    error = np.linalg.norm(p0[:, None, :] + paths - truth, axis=-1)
     return [
         (
             area[j],
             inside[j],
             gauge[j],
-            physics_sets(info, a_max, truth.shape[1], options, settings) if keep_sets else None,
+            physics_sets(info, a_max, truth.shape[1], options, settings, path=paths[j])
+            if keep_sets
+            else None,
+            error[j],
         )
         for j, info in enumerate(infos)
     ]

@@ -16,10 +16,11 @@ from .context import FoldContext, InstanceInfo, Selector
 from .fallback import OK, Outcome, run_chain
 from .history import anchor_on_pedestrian
 from .physics import physics_sets
-from .rows import result_row, set_metrics
+from .rows import centre_error, result_row, set_metrics
 
-# What the physics bound gives an instance: area (S,), inclusion (S,), gauge (S,), R₀ … R_S or None.
-Bound = tuple[np.ndarray, np.ndarray, np.ndarray, list[Zonotope] | None]
+# What the physics bound gives an instance: area (S,), inclusion (S,), gauge (S,), R₀ … R_S or None,
+# the distance of its centres to the truth (S,).
+Bound = tuple[np.ndarray, np.ndarray, np.ndarray, list[Zonotope] | None, np.ndarray]
 # A reachability core: (history (K, L, 4) as the chain hands it, p₀) → R_0 … R_steps.
 Core = Callable[[np.ndarray, np.ndarray], ReachabilityResult]
 
@@ -79,7 +80,7 @@ def predict(
 ) -> dict:
     """One row of ``reachable_sets``: a method's prediction for one instance, with fallbacks.
 
-    ``physics``: (area (S,), inclusion (S,), gauge (S,), R₀ … R_S or None) of the physics bound
+    ``physics``: (area (S,), inclusion (S,), gauge (S,), R₀ … R_S or None, centre error (S,)) of the physics bound
     for this instance, used when the chain ends there. With sets given (``keep_sets``), the row's ``sets``
     holds the zonotopes R₀ … R_S the method delivered.
     """
@@ -87,10 +88,11 @@ def predict(
     outcome = choose(info, ctx, select, len(truth))
     if outcome.result is not None:
         area, inside, gauge = set_metrics(outcome.result, truth)
+        error = centre_error(outcome.result, truth)
         t_cols, w_share = outcome.result.T, outcome.result.residual_share
         sets = outcome.result.sets if physics[3] is not None else None
     else:
-        area, inside, gauge, sets = physics
+        area, inside, gauge, sets, error = physics
         t_cols, w_share = 0, math.nan
     row = result_row(
         info,
@@ -105,6 +107,7 @@ def predict(
         area=area,
         inside=inside,
         gauge=gauge,
+        centre_error=error,
         seconds=time.perf_counter() - start,
     )
     return row if sets is None else {**row, "sets": list(sets)}

@@ -25,6 +25,12 @@ def set_metrics(
     return area, gauge <= 1.0 + GAUGE_INSIDE_TOL, gauge
 
 
+def centre_error(result: ReachabilityResult, truth: np.ndarray) -> np.ndarray:
+    """Distance (S,) of the centre of R_1 … R_S to the truth k = 1 … S steps after p₀, m."""
+    centres = np.stack([r.center for r in result.sets[1 : len(truth) + 1]])
+    return np.linalg.norm(centres - truth, axis=-1)
+
+
 def result_row(
     info: InstanceInfo,
     method: str,
@@ -39,10 +45,12 @@ def result_row(
     area: np.ndarray,
     inside: np.ndarray,
     gauge: np.ndarray,
+    centre_error: np.ndarray,
     seconds: float,
     a_max: float = math.nan,
 ) -> dict:
-    """One row of ``reachable_sets`` (its columns, in order)."""
+    """One row of ``reachable_sets`` (its columns, in order). ``centre_error`` (S,): the distance
+    of R_k's centre to the truth, m (the centre's displacement error, ADE / FDE)."""
     return {
         "instance_id": info.instance_id,
         "chunk_id": info.chunk_id,
@@ -63,6 +71,7 @@ def result_row(
         "area_per_step": [float(a) for a in area],
         "inclusion_per_step": [bool(b) for b in inside],
         "gauge_per_step": [float(g) for g in gauge],
+        "centre_error_per_step": [float(e) for e in centre_error],
         "time_s": float(seconds),
         "a_max": float(a_max),
     }
@@ -71,12 +80,12 @@ def result_row(
 def physics_row(
     info: InstanceInfo,
     method: str,
-    bound: tuple[np.ndarray, np.ndarray, np.ndarray, list[Zonotope] | None],
+    bound: tuple[np.ndarray, np.ndarray, np.ndarray, list[Zonotope] | None, np.ndarray],
     a_max: float,
 ) -> dict:
     """The physics bound's row of an instance: ``bound`` is (area, inclusion, gauge, R₀ … R_S or
-    None); the sets, when given, in a ``sets`` column."""
-    area, inside, gauge, sets = bound
+    None, centre error); the sets, when given, in a ``sets`` column."""
+    area, inside, gauge, sets, error = bound
     row = result_row(
         info,
         method,
@@ -90,6 +99,7 @@ def physics_row(
         area=area,
         inside=inside,
         gauge=gauge,
+        centre_error=error,
         seconds=0.0,
         a_max=a_max,
     )

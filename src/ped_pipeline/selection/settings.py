@@ -10,6 +10,7 @@ from typing import Annotated, Any
 
 from pydantic import Field, model_validator
 
+from ped_pipeline.forecast import LearnedCentreSettings
 from ped_pipeline.parameter_model import keyword_inputs, section, without_nulls
 from ped_pipeline.reachability import ReachabilityOptions
 
@@ -18,6 +19,10 @@ from .physics import CAUSAL_ROWS, PHYSICS_FRAMES, V0_ESTIMATORS
 from .regions import CROSSWALK_MARGIN, SIDEWALK_WIDTH
 
 PHYSICS = "physics"
+# The physics bound's box centred on a learned forecast (selection.learned_centre): like physics,
+# the engine's own, no method-table entry.
+LEARNED_CENTRE = "learned_centre"
+BOX_METHODS = (PHYSICS, LEARNED_CENTRE)
 LABELING = "labeling"  # the one method that needs the oracle label of the observed chunk
 RAW = "raw_clusters"
 TRANSFORMER = "transformer_clusters"
@@ -36,6 +41,7 @@ METHOD_LABELS = {
     RAW: "Non-encoded",
     TRANSFORMER: "Transformer",
     PHYSICS: "Physics bound",
+    LEARNED_CENTRE: "Learned centre",
 }
 
 
@@ -143,7 +149,7 @@ class ReachabilitySettings:
 
     methods: Annotated[
         tuple[str, ...],
-        Field(description="names of the method table (+ all_history) and physics"),
+        Field(description="names of the method table (+ all_history), physics, learned_centre"),
     ] = ("baseline", "labeling", PHYSICS)
     history: Annotated[
         str,
@@ -187,6 +193,7 @@ class ReachabilitySettings:
     baseline: BaselineSettings = Field(default_factory=BaselineSettings)
     labeling: LabelingSettings = Field(default_factory=LabelingSettings)
     physics: PhysicsSettings = Field(default_factory=PhysicsSettings)
+    learned_centre: LearnedCentreSettings = Field(default_factory=LearnedCentreSettings)
     regions: RegionSettings = Field(default_factory=RegionSettings)
     options: Annotated[
         ReachabilityOptions,
@@ -204,10 +211,10 @@ class ReachabilitySettings:
     def validate(self) -> None:
         if self.history not in ("matched", "continuation"):
             raise ValueError(f"history must be 'matched' or 'continuation', got {self.history!r}")
-        unknown = [m for m in self.methods if m != PHYSICS and m not in METHOD_NAMES]
+        unknown = [m for m in self.methods if m not in BOX_METHODS and m not in METHOD_NAMES]
         if unknown:
             raise ValueError(
-                f"unknown methods {unknown}; known: {sorted(METHOD_NAMES)} and {PHYSICS!r}"
+                f"unknown methods {unknown}; known: {sorted(METHOD_NAMES)} and {BOX_METHODS}"
             )
         for key, value, allowed in (
             ("input_anchor", self.input_anchor, INPUT_ANCHORS),
@@ -241,8 +248,8 @@ class ReachabilitySettings:
 
     @property
     def selectors(self) -> tuple[str, ...]:
-        """The methods that select history (every method but the physics bound)."""
-        return tuple(m for m in self.methods if m != PHYSICS)
+        """The methods that select history (every method but the engine's boxes)."""
+        return tuple(m for m in self.methods if m not in BOX_METHODS)
 
     # The engine's flat names of the nested keys (FLAT_NAMES).
     @property

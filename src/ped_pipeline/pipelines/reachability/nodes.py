@@ -15,6 +15,7 @@ from ped_pipeline.evaluation.calibration_report import (
     equal_coverage_markdown,
     equal_coverage_table,
 )
+from ped_pipeline.evaluation.centre_errors import centre_errors, centre_errors_markdown
 from ped_pipeline.evaluation.context_coverage import context_calibration
 from ped_pipeline.evaluation.displacement import (
     constant_velocity,
@@ -266,4 +267,19 @@ def constant_velocity_errors(
     )
     markdown = displacement_markdown(table, truth.shape[1], settings.options.dt)
     logger.info("constant velocity (v0: %s):\n%s", settings.v0, markdown)
+    return table, markdown
+
+
+def set_centre_errors(
+    reachable_sets: pd.DataFrame, calibration_sets: pd.DataFrame, dt: float = DT
+) -> tuple[pd.DataFrame, str]:
+    """ADE / FDE of every method's set centres beside constant velocity (the physics bound's
+    centre), over the rows the calibrated numbers are for: the out-of-fold ``reachable_sets``
+    (CV) or the test rows of ``calibration_sets`` (no CV: train-only history)."""
+    rows, per_fold = _calibrated_rows(reachable_sets, calibration_sets)
+    table = centre_errors(rows)
+    steps = int(rows["centre_error_per_step"].map(len).max()) if len(rows) else 0
+    note = "Out-of-fold rows (CV)" if per_fold else "Test tracks, train-only history (no CV)"
+    markdown = centre_errors_markdown(table, steps, dt, note)
+    logger.info("set centres:\n%s", markdown)
     return table, markdown

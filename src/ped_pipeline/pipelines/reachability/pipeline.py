@@ -1,7 +1,7 @@
 """reachability: regions → oracle labels; tracks → instances; method_resources (the registry adds
 its node) → reachable_sets → summary and calibration (without CV on calibration_sets, train-only
-history) → the equal-coverage Table I, the calibration per place and the constant-velocity
-ADE / FDE per place."""
+history) → the equal-coverage Table I, the calibration per place, the constant-velocity
+ADE / FDE per place and every method's set-centre ADE / FDE."""
 
 from kedro.pipeline import Node, Pipeline
 
@@ -16,6 +16,7 @@ from .nodes import (
     constant_velocity_errors,
     equal_coverage_table_i,
     label_history_chunks,
+    set_centre_errors,
     summarise_reachable_sets,
 )
 
@@ -38,6 +39,7 @@ def create_pipeline(demo_regions: bool = False, **kwargs) -> Pipeline:
             ),
             Node(
                 label_history_chunks,
+                set_centre_errors,
                 inputs=["chunks", "intersection_regions"],
                 outputs="chunk_labels",
                 name="label_chunks_node",
@@ -127,6 +129,12 @@ def create_pipeline(demo_regions: bool = False, **kwargs) -> Pipeline:
                 inputs=["reachable_sets", "method_resources"],
                 outputs=["displacement_errors", "displacement_errors_markdown"],
                 name="constant_velocity_errors_node",
+            ),
+            Node(
+                set_centre_errors,
+                inputs=["reachable_sets", "calibration_sets", "params:dt"],
+                outputs=["centre_errors", "centre_errors_markdown"],
+                name="set_centre_errors_node",
             ),
         ]
     )
