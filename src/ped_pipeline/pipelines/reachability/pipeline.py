@@ -39,7 +39,6 @@ def create_pipeline(demo_regions: bool = False, **kwargs) -> Pipeline:
             ),
             Node(
                 label_history_chunks,
-                set_centre_errors,
                 inputs=["chunks", "intersection_regions"],
                 outputs="chunk_labels",
                 name="label_chunks_node",
