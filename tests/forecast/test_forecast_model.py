@@ -56,6 +56,23 @@ def test_the_forecast_turns_and_moves_with_the_walker():
     assert np.allclose(forecast.predict(moved), forecast.predict(past) @ turn.T, atol=1e-9)
 
 
+def test_a_window_unlike_any_in_the_fit_gets_the_correction_at_the_fits_edge():
+    """Straight walkers at 10× and 20× the fastest fitted speed lie beyond the fit's range in every
+    feature: both get the correction of the range's edge (no linear extrapolation), on top of
+    constant velocity at their own speed."""
+    past, future = _arcs(100, seed=5)
+    forecast = fit_forecast(past, future)
+    t = np.arange(OBSERVED) * DT
+    ahead = np.arange(1, STEPS + 1) * DT
+    corrections = []
+    for factor in (10.0, 20.0):
+        speed = 1.6 * factor
+        walker = np.stack([speed * t, np.zeros_like(t)], axis=-1)[None]
+        constant = np.stack([speed * ahead, np.zeros_like(ahead)], axis=-1)
+        corrections.append(forecast.predict(walker)[0] - constant)
+    assert np.allclose(corrections[0], corrections[1], atol=1e-9)
+
+
 def test_a_standing_walker_is_forecast_in_the_world_frame_and_rows_are_checked():
     past, future = _arcs(30, seed=4)
     forecast = fit_forecast(past, future)

@@ -108,6 +108,8 @@ class Forecast:
     """A fitted forecast: :meth:`predict` gives the displacement of steps 1 … ``steps`` from p₀."""
 
     model: Pipeline
+    low: np.ndarray  # (F,) the fit's smallest and largest value of each feature
+    high: np.ndarray
     settings: LearnedCentreSettings
     steps: int
     dt: float
@@ -119,6 +121,9 @@ class Forecast:
         if len(past) == 0:
             return np.zeros((0, self.steps, 2))
         features, cos, sin, speed = _features(past, self.settings, self.dt)
+        # a window unlike any in the fit gets the correction of the nearest seen one (a linear
+        # model extrapolates without bound); constant velocity keeps its own speed
+        features = np.clip(features, self.low, self.high)
         correction = self.model.predict(features).reshape(len(past), self.steps, 2)
         return _turn(_constant_velocity(speed, self.steps, self.dt) + correction, cos, sin)
 
@@ -150,4 +155,5 @@ def fit_forecast(
     turned = _turn(future - past[:, -1:], cos, -sin)
     targets = (turned - _constant_velocity(speed, future.shape[1], dt)).reshape(len(past), -1)
     model = make_pipeline(StandardScaler(), Ridge(alpha=settings.alpha)).fit(features, targets)
-    return Forecast(model, settings, future.shape[1], dt, len(past))
+    low, high = features.min(axis=0), features.max(axis=0)
+    return Forecast(model, low, high, settings, future.shape[1], dt, len(past))
