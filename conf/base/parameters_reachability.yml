@@ -24,7 +24,7 @@ reachability:
     target: 0.95          # on the validation tracks' instances (auto only)
     frame: axis           # axis: acceleration box on the world axes; heading: turned to the pedestrian's heading
   learned_centre:         # method learned_centre: the physics box centred on a forecast (docs/method.md "Learned centre")
-    alpha: 300.0          # ridge penalty (standardised features; chosen on SinD train -> validation ADE)
+    alpha: 300.0          # ridge penalty (standardised features; chosen on SinD: fitted on train, scored on validation)
     lags: [1, 2, 4, 8, 16, 32, 49]   # observed rows before p0 whose positions (from p0) are features
     heading_rows: 8       # rows of the causal velocity that set the heading frame
   regions:                # regions derived from lanelet2 maps

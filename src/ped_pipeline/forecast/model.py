@@ -2,11 +2,15 @@
 window only (docs/method.md, "Learned centre").
 
 Features and targets live in the pedestrian's heading frame, θ = the direction of the causal
-velocity (the backward difference of the last ``v0_rows`` observed positions, no sample after p₀),
-so one model serves every walking direction. Features: the observed positions ``lags`` rows before
-p₀ relative to p₀ (turned by −θ), the causal speed and its square. Targets: the displacement of
-steps 1 … S from p₀ (turned by −θ). A ridge regression maps one to the other (standardised
-features); its forecast, turned back by θ, is the centre of the ``learned_centre`` sets.
+velocity (the backward difference of the last ``heading_rows`` observed positions, no sample after
+p₀), so one model serves every walking direction. Features: the observed positions ``lags`` rows
+before p₀ relative to p₀ (turned by −θ), the causal speed and its square. Targets: the
+displacement of steps 1 … S from p₀ (turned by −θ) less constant velocity at the causal speed, so
+a ridge regression (standardised features) learns a correction to constant velocity and its
+penalty shrinks towards it. The forecast, turned back by θ, is the centre of the
+``learned_centre`` sets. A forecast clips each feature to the range the fit saw, so a window
+unlike any in the history (a tracking glitch at 5 m/s) gets a bounded correction, not a linear
+extrapolation.
 
 Only positions are used: the fit sees observed windows and what followed them in the history
 bank (:func:`fit_forecast`), a forecast sees the observed window alone (:meth:`Forecast.predict`).
@@ -29,8 +33,9 @@ from ped_pipeline.parameter_model import section
 # Rows before p₀ whose positions are features: recent rows carry the speed and its change, the
 # older ones the curvature and the time walking or standing (the window is 50 rows, 5 s).
 LAGS = (1, 2, 4, 8, 16, 32, 49)
-# Chosen on SinD: fitted on the train tracks, the smallest ADE on the validation tracks' instances
-# among 1, 10, 100, 300, 1000, 3000 (docs/calibration.md, "Learned centre").
+# Chosen on SinD, fitted on the train tracks and scored on the validation tracks' instances among
+# 1, 10, 100, 300, 1000, 3000: its ADE and FDE each within 0.2 % of the best (100's and 1000's)
+# (benchmarks/sind_learned_centre.py; docs/calibration.md, "Learned centre").
 RIDGE_ALPHA = 300.0
 HEADING_ROWS = 8  # rows of the causal velocity that sets the frame (as reachability.v0_rows)
 
