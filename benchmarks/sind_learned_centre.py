@@ -8,6 +8,10 @@ reachability_instances). Two measurements:
 * **alpha** (how the default was chosen): the forecast fitted on the train tracks' history bank,
   ADE / FDE on the validation tracks' instances of Changchun and Chongqing (never the test
   tracks') for each ridge penalty, beside constant velocity (measured v₀, and causal over 8 rows);
+* **context and embedding features** (``--context``): the same fit with the ``chunk_context``
+  columns (on a crosswalk, distance left on it, standing, time standing, region) and / or the
+  first 16 components of the encoder embedding (``07_model_output/embeddings``) added to the
+  features, on the same validation instances;
 * **variants under 10-fold CV by track** (``reachability.cv_folds: 10``; *settings chosen on these
   tracks* if any is picked from it): ``learned_centre`` and ``physics`` only, cross-conformal at
   4.8 s, the calibrated mean area ÷ the box's at 90 / 95 / 99 % (200 resamples) and the ADE.
@@ -79,6 +83,65 @@ def alpha_choice(chunks: pd.DataFrame, split: pd.DataFrame, instances: pd.DataFr
         _say(f"ridge alpha {alpha:g}:", _errors(p0[:, None] + forecast.predict(positions), truth))
 
 
+def _extra(ids: np.ndarray, context: pd.DataFrame, embedding: pd.DataFrame, kind: str) -> list:
+    """Extra feature columns of the chunks ``ids``: context (``ctx``) and / or embedding (``emb``)."""
+    columns = []
+    if "ctx" in kind:
+        c = context.reindex(ids)
+        on = (c["region"] == "crosswalk").to_numpy(float)
+        left = np.nan_to_num(c["crosswalk_remaining_m"].to_numpy(float), nan=0.0)
+        standing = np.nan_to_num(c["time_standing_s"].to_numpy(float))
+        columns += [on, np.minimum(left, 30), on * np.exp(-left / 3)]
+        columns += [(c["motion"] == "standing").to_numpy(float), np.minimum(standing, 30)]
+        columns += [(c["region"] == r).to_numpy(float) for r in ("sidewalk", "road")]
+    if "emb" in kind:
+        columns += list(embedding.reindex(ids).to_numpy(float).T[:16])
+    return columns
+
+
+def context_features(
+    chunks: pd.DataFrame, split: pd.DataFrame, instances: pd.DataFrame, data: Path
+) -> None:
+    from sklearn.linear_model import Ridge  # noqa: PLC0415 (this measurement only)
+    from sklearn.pipeline import make_pipeline  # noqa: PLC0415
+    from sklearn.preprocessing import StandardScaler  # noqa: PLC0415
+
+    from ped_pipeline.forecast.model import (  # noqa: PLC0415 (the model's own features)
+        _constant_velocity,
+        _features,
+        _turn,
+    )
+
+    context = pd.read_parquet(data / "05_model_input" / "chunk_context.parquet")
+    embedding = pd.read_parquet(data / "07_model_output" / "embeddings.parquet")
+    context, embedding = context.set_index("chunk_id"), embedding.set_index("chunk_id")
+    place = split[split["intersection"].isin(PLACES)]
+    bank = HistoryBank.from_chunks(chunks, set(split["track_id"][split["split"] == "train"]))
+    use = bank.has_continuation
+    scored = instances[
+        instances["track_id"].isin(place["track_id"][place["split"] == "validation"])
+    ]
+    past = observed_chunks(chunks, scored["chunk_id"])
+    positions = np.stack([past[c][:, :2] for c in scored["chunk_id"]])
+    p0, _, truth = instance_arrays(scored)
+    settings = LearnedCentreSettings()
+    fit_past, fit_future = bank.matched[use, :, :2], bank.continuation[use, 1 : STEPS + 1, :2]
+    for kind in ("positions only", "ctx", "emb", "ctx+emb"):
+        x, cos, sin, speed = _features(fit_past, settings, DT)
+        x = np.column_stack([x, *_extra(bank.chunk_id[use], context, embedding, kind)])
+        turned = _turn(fit_future - fit_past[:, -1:], cos, -sin)
+        y = (turned - _constant_velocity(speed, STEPS, DT)).reshape(len(x), -1)
+        xs, cs, ss, sp = _features(positions, settings, DT)
+        xs = np.column_stack([xs, *_extra(scored["chunk_id"].to_numpy(), context, embedding, kind)])
+        results = []
+        for alpha in (30.0, 100.0, 300.0, 1000.0):
+            model = make_pipeline(StandardScaler(), Ridge(alpha=alpha)).fit(x, y)
+            correction = model.predict(xs).reshape(len(xs), STEPS, 2)
+            path = _turn(_constant_velocity(sp, STEPS, DT) + correction, cs, ss)
+            results.append(f"alpha {alpha:g} {_errors(p0[:, None] + path, truth)}")
+        _say(f"{kind}:", "; ".join(results))
+
+
 def cv_variants(chunks: pd.DataFrame, split: pd.DataFrame, instances: pd.DataFrame) -> None:
     for variant in VARIANTS:
         settings = SelectionSettings(
@@ -115,12 +178,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=Path("data/sind"))
     parser.add_argument("--alpha-only", action="store_true", help="skip the CV variants")
-    folder = parser.parse_args().data / "05_model_input"
+    parser.add_argument("--context", action="store_true", help="compare context features too")
+    args = parser.parse_args()
+    folder = args.data / "05_model_input"
     chunks = pd.read_parquet(folder / "chunks.parquet")
     split = pd.read_parquet(folder / "track_split.parquet")
     instances = pd.read_parquet(folder / "reachability_instances.parquet")
     alpha_choice(chunks, split, instances)
-    if not parser.parse_args().alpha_only:
+    if args.context:
+        context_features(chunks, split, instances, args.data)
+    if not args.alpha_only:
         cv_variants(chunks, split, instances)
 
 
