@@ -4,13 +4,15 @@ the summary.
 :func:`run_methods` takes a method table ``name → Method(select, prepare)`` (``methods.methods``):
 ``select(info, ctx)`` returns a :class:`~ped_pipeline.selection.fallback.Selection` (positions in
 the fold's history bank, or a reason for none); ``prepare(ctx)`` (optional) fits per-fold state
-once, stored in ``ctx.state[name]``. ``physics`` is the engine's own (the physics bound, no
-history).
+once, stored in ``ctx.state[name]``. ``physics`` (the physics bound, no history) and
+``learned_centre`` (its box on a forecast fitted on the fold's bank, :mod:`.learned_centre`) are
+the engine's own.
 
 Per fold, everything fitted on data is fitted without the fold's test tracks: the history bank,
-the physics ``a_max: auto`` calibration and every method's ``prepare``. The parts: the fold
-protocol (:mod:`.folds`), one prediction (:mod:`.prediction`), the row schema (:mod:`.rows`), the
-physics bound (:mod:`.physics`) and the map over instances (:mod:`ped_pipeline.parallel`).
+the physics ``a_max: auto`` calibration, the learned centre's forecast and every method's
+``prepare``. The parts: the fold protocol (:mod:`.folds`), one prediction (:mod:`.prediction`),
+the row schema (:mod:`.rows`), the physics bound (:mod:`.physics`) and the map over instances
+(:mod:`ped_pipeline.parallel`).
 """
 
 from __future__ import annotations
