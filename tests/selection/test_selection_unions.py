@@ -165,3 +165,9 @@ def _prepared(bank, settings: ClusterMethodSettings):
 
 def _selector(info, ctx):
     return select_cluster(RAW, info, ctx)
+
+
+def test_a_unions_centre_is_the_mean_of_its_parts_centres():
+    # its point forecast: what the centre errors (ADE / FDE) of a union method measure
+    parts = (Zonotope(np.array([0.0, 0.0]), np.eye(2)), Zonotope(np.array([4.0, 2.0]), np.eye(2)))
+    np.testing.assert_allclose(SetUnion(parts).center, [2.0, 1.0])

@@ -4,13 +4,15 @@ the summary.
 :func:`run_methods` takes a method table ``name → Method(select, prepare)`` (``methods.methods``):
 ``select(info, ctx)`` returns a :class:`~ped_pipeline.selection.fallback.Selection` (positions in
 the fold's history bank, or a reason for none); ``prepare(ctx)`` (optional) fits per-fold state
-once, stored in ``ctx.state[name]``. ``physics`` is the engine's own (the physics bound, no
-history).
+once, stored in ``ctx.state[name]``. ``physics`` (the physics bound, no history) and
+``learned_centre`` (its box on a forecast fitted on the fold's bank, :mod:`.learned_centre`) are
+the engine's own.
 
 Per fold, everything fitted on data is fitted without the fold's test tracks: the history bank,
-the physics ``a_max: auto`` calibration and every method's ``prepare``. The parts: the fold
-protocol (:mod:`.folds`), one prediction (:mod:`.prediction`), the row schema (:mod:`.rows`), the
-physics bound (:mod:`.physics`) and the map over instances (:mod:`ped_pipeline.parallel`).
+the physics ``a_max: auto`` calibration, the learned centre's forecast and every method's
+``prepare``. The parts: the fold protocol (:mod:`.folds`), one prediction (:mod:`.prediction`),
+the row schema (:mod:`.rows`), the physics bound (:mod:`.physics`) and the map over instances
+(:mod:`ped_pipeline.parallel`).
 """
 
 from __future__ import annotations
@@ -28,11 +30,12 @@ from ped_pipeline.reachability import ReachabilityOptions
 from .context import FoldContext, Method, instance_infos
 from .folds import calibration_plan, fold_bank, plan_folds, prepare_fold
 from .instances import instance_arrays, observed_chunks
+from .learned_centre import learned_bounds
 from .oracle import UNAVAILABLE
 from .physics import fold_bounds, physics_sets, resolve_a_max, sets_velocity
 from .prediction import choose, deliver, predict, predict_instance
 from .rows import ordered_rows, physics_row, set_metrics
-from .settings import LABELING, PHYSICS, SelectionSettings
+from .settings import LABELING, LEARNED_CENTRE, PHYSICS, SelectionSettings
 
 # The engine's documented names, defined in its parts.
 __all__ = [
@@ -123,13 +126,31 @@ def run_methods(
                 physics_row(info, PHYSICS, b, a_max)
                 for info, b in zip(fold_infos, bounds, strict=True)
             ]
-        if not table:
+        learned = LEARNED_CENTRE in settings.methods
+        if not table and not learned:
             bar.update(len(at))
             continue
         evaluated_tracks = evaluated["track_id"].to_numpy()[at]
         bank = fold_bank(
             chunks, history_tracks, label_series, evaluated_tracks, whole_pedestrians=calibration
         )
+        if learned:
+            centred = learned_bounds(
+                fold_infos,
+                truth[at],
+                bank,
+                a_max,
+                options=options,
+                settings=settings,
+                keep_sets=keep_sets,
+            )
+            rows += [
+                physics_row(info, LEARNED_CENTRE, b, a_max)
+                for info, b in zip(fold_infos, centred, strict=True)
+            ]
+        if not table:
+            bar.update(len(at))
+            continue
         ctx = prepare_fold(
             FoldContext(fold=fold, bank=bank, settings=settings, options=options), table
         )

@@ -42,6 +42,11 @@ class SetUnion:
 
     parts: tuple[Zonotope, ...]
 
+    @property
+    def center(self) -> np.ndarray:
+        """The mean of the parts' centres: the union's point forecast (its centre errors)."""
+        return np.mean([z.center for z in self.parts], axis=0)
+
     def area(self) -> float:
         """Exact area of the union (overlaps once)."""
         return float(union_areas([self.parts])[0])
