@@ -32,6 +32,7 @@ METHODS = (
     "raw_clusters",
     "transformer_clusters",
     "context_clusters",
+    "learned_centre",
 )
 
 

@@ -282,3 +282,18 @@ def test_context_clusters_groups_queries_by_their_live_context(sind_in_process, 
     for a, b in zip(known, single, strict=True):  # the frame path equals the one-at-a-time one
         assert a.to_dict(with_sets=False) == b.to_dict(with_sets=False)
         assert_same_sets(a, b)
+
+
+def test_learned_centre_is_the_box_moved_onto_the_forecast(predictor, sind_in_process):
+    frame = windows(sind_in_process.tracks, 4)
+    both = predictor.predict_frame(frame, methods=["physics", "learned_centre"], level="none")
+    windows_of = [
+        g[FEATURES].to_numpy()[-50:, :2] for _, g in frame.groupby("pedestrian", sort=False)
+    ]
+    forecast = predictor.forecast.predict(np.stack(windows_of))  # (4, 48, 2) displacements
+    for i, (box, centred) in enumerate(zip(both[::2], both[1::2], strict=True)):
+        assert (box.method, centred.method, centred.status) == ("physics", "learned_centre", "ok")
+        p0 = windows_of[i][-1]
+        for k, (b, c) in enumerate(zip(box.sets, centred.sets, strict=True)):
+            np.testing.assert_array_equal(c.zonotope.generators, b.zonotope.generators)
+            np.testing.assert_allclose(c.zonotope.center, p0 + forecast[i, k], atol=1e-12)

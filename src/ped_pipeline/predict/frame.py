@@ -31,7 +31,7 @@ from ped_pipeline.selection.clusters import SPACE_OF, MethodState
 from ped_pipeline.selection.context import FoldContext, InstanceInfo
 from ped_pipeline.selection.engine import choose, deliver
 from ped_pipeline.selection.fallback import FALLBACK_PHYSICS, Outcome
-from ped_pipeline.selection.settings import LABELING, PHYSICS
+from ped_pipeline.selection.settings import BOX_METHODS, LABELING, PHYSICS
 from ped_pipeline.selection.unions import UnionResult
 from ped_pipeline.trajectories import FEATURES, IngestSettings
 
@@ -467,7 +467,7 @@ def predict_windows(
     outcomes: dict[tuple[int, str], Outcome] = {}
     waiting = []
     for name in names:
-        if name == PHYSICS:
+        if name in BOX_METHODS:  # no history: answered by the predictor's own sets below
             continue
         select, core = predictor.table[name].select, deferred.core(_cached(ctx, name))
         for i, info in enumerate(infos):
@@ -509,9 +509,10 @@ def _answer(  # noqa: PLR0913, PLR0917 (the parts of one answer)
 ) -> MethodPrediction:
     """One pedestrian's answer by one method from its batched outcome, built as
     :meth:`Predictor.predict` builds it (``Predictor._answer_of``)."""
-    if outcome is None or outcome.result is None:  # the physics bound, asked for or fallen to
-        physics, sets = deliver(info, ctx, None, predictor.steps, predictor.a_max)
-        outcome = outcome or physics
+    if outcome is None:  # a box method asked for (physics, learned_centre)
+        outcome, sets = predictor._deliver(info, name, ctx)
+    elif outcome.result is None:  # fallen to the physics bound
+        _, sets = deliver(info, ctx, None, predictor.steps, predictor.a_max)
     else:
         sets = outcome.result.sets
     return predictor._answer_of(

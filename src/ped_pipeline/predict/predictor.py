@@ -31,6 +31,7 @@ from ped_pipeline.encoder.embed import EmbedSettings
 from ped_pipeline.evaluation.calibration import PREDICTOR_FOLDS, CalibrationSettings
 from ped_pipeline.evaluation.context_coverage import GROUP, GROUP_SEPARATOR
 from ped_pipeline.evaluation.settings import EvaluationSettings
+from ped_pipeline.forecast import Forecast
 from ped_pipeline.reachability import Zonotope
 from ped_pipeline.selection.clusters import (
     SPACE_OF,
@@ -43,12 +44,20 @@ from ped_pipeline.selection.clusters import (
 from ped_pipeline.selection.context import FoldContext, InstanceInfo, Method
 from ped_pipeline.selection.context_clusters import ContextState, context_resources
 from ped_pipeline.selection.engine import deliver, prepare_fold
-from ped_pipeline.selection.fallback import Outcome
+from ped_pipeline.selection.fallback import OK, Outcome
 from ped_pipeline.selection.history import HistoryBank, heading
+from ped_pipeline.selection.learned_centre import bank_forecast
 from ped_pipeline.selection.methods import methods as method_table
 from ped_pipeline.selection.oracle import UNAVAILABLE, label_chunk_values
+from ped_pipeline.selection.physics import physics_sets
 from ped_pipeline.selection.regions import Regions
-from ped_pipeline.selection.settings import CONTEXT, LABELING, PHYSICS, ReachabilityConfig
+from ped_pipeline.selection.settings import (
+    CONTEXT,
+    LABELING,
+    LEARNED_CENTRE,
+    PHYSICS,
+    ReachabilityConfig,
+)
 from ped_pipeline.selection.unions import SetUnion
 from ped_pipeline.trajectories import FEATURES
 from ped_pipeline.trajectories.context import UNKNOWN, ContextMap, ContextSettings, live_context
@@ -100,6 +109,9 @@ class Predictor:
         mondrian: the run's Mondrian λ table (``calibration.mondrian``: λ per context group,
             ``mondrian_calibration``), or None: one pooled λ per method and step.
         mondrian_columns: the context columns whose values make a Mondrian group.
+        forecast: ``learned_centre``'s forecast, fitted on the run's history (train + validation
+            tracks) as the evaluation fits it on a fold's bank; None when the run has no
+            ``learned_centre`` (then the method is not served).
     """
 
     context: FoldContext
@@ -123,6 +135,7 @@ class Predictor:
     context_maps: dict[str, ContextMap] = field(default_factory=dict)
     mondrian: pd.DataFrame | None = None
     mondrian_columns: tuple[str, ...] = ()
+    forecast: Forecast | None = None
     _lambda_cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __deepcopy__(self, memo: dict) -> Predictor:
@@ -164,6 +177,9 @@ class Predictor:
         context = prepare_fold(
             FoldContext(fold=0, bank=bank, settings=selection, options=config.options), table
         )
+        forecast = None
+        if LEARNED_CENTRE in selection.methods:  # as the evaluation: fitted on the history bank
+            forecast = bank_forecast(bank, int(selection.steps), selection, config.options.dt)
         extents = _extents(bank, bundle.regions)
         known = set(extents) | set(bundle.regions) | set(params.get("intersections") or ())
         choice = bundle.default_method
@@ -200,6 +216,7 @@ class Predictor:
             mondrian_columns=tuple(
                 CalibrationSettings.from_params(params.get("calibration") or {}).mondrian or ()
             ),
+            forecast=forecast,
         )
 
     @classmethod
@@ -251,7 +268,7 @@ class Predictor:
     @property
     def methods(self) -> tuple[str, ...]:
         """Every method this predictor answers (the physics bound included)."""
-        return (*self.table, PHYSICS)
+        return (*self.table, PHYSICS, *((LEARNED_CENTRE,) if self.forecast is not None else ()))
 
     @property
     def levels(self) -> tuple[float, ...]:
@@ -323,11 +340,23 @@ class Predictor:
     ) -> MethodPrediction:
         """One method's answer for one pedestrian: the evaluation's path (``engine.deliver``),
         R_k scaled by the method's λ_k, labelled with the calibration and the place."""
-        select = None if name == PHYSICS else self.table[name].select
-        outcome, sets = deliver(info, ctx, select, self.steps, self.a_max)
+        outcome, sets = self._deliver(info, name, ctx)
         return self._answer_of(
             obs, info, name, outcome, sets, self._assignment(name, info, ctx), lambdas, calibration
         )
+
+    def _deliver(
+        self, info: InstanceInfo, name: str, ctx: FoldContext
+    ) -> tuple[Outcome, list[Zonotope]]:
+        """A method's outcome and sets R_0 … R_S for one pedestrian: ``engine.deliver`` (a
+        selection method, or the physics bound), or ``learned_centre``'s box on its forecast
+        (``physics_sets`` along the forecast path, as the evaluation's fold bounds)."""
+        if name == LEARNED_CENTRE:
+            path = self.forecast.predict(info.past[None, :, :2])[0]
+            sets = physics_sets(info, self.a_max, self.steps, ctx.options, ctx.settings, path=path)
+            return Outcome(OK, None, None, 0, 0, 0), sets
+        select = None if name == PHYSICS else self.table[name].select
+        return deliver(info, ctx, select, self.steps, self.a_max)
 
     def _answer_of(  # noqa: PLR0913, PLR0917 (one argument per part of the answer)
         self,

@@ -19,7 +19,7 @@ from ped_pipeline.predict.default_method import choose_default_method
 from ped_pipeline.predict.predictor import Predictor
 from ped_pipeline.predict.result import answers_as_dicts
 from ped_pipeline.predict.settings import PredictSettings
-from ped_pipeline.selection.settings import LEARNED_CENTRE, with_dt
+from ped_pipeline.selection.settings import with_dt
 
 logger = logging.getLogger(__name__)
 
@@ -57,8 +57,7 @@ def choose_default(
         resources.chunk_labels,
         settings=resources.settings,
         products=products,
-        # the predictor serves its method table and the box; learned_centre is evaluated only
-        methods=[m for m in resources.settings.methods if m != LEARNED_CENTRE],
+        methods=resources.settings.methods,
         inner_folds=settings.inner_folds,
         n_jobs=resources.settings.n_jobs,
     )
