@@ -89,8 +89,9 @@ def test_the_default_method_is_the_smallest_of_the_runs_table_and_named(sind_run
         "labeling",
         "raw_clusters",
         "transformer_clusters",
+        "learned_centre",
         "physics",
-    }
+    }  # conf/sind's methods: the predictor serves every one of them
     finite = table[np.isfinite(table["mean_area"])]
     smallest = finite.loc[finite["mean_area"].idxmin(), "method"]
     box = float(table.loc[table["method"] == "physics", "mean_area"].iloc[0])
