@@ -45,6 +45,7 @@ if "PYTEST_XDIST_WORKER" in os.environ:
 
 import pandas as pd  # noqa: E402  (after the thread variables)
 import pytest  # noqa: E402
+from forked_kedro import KedroServer  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
 # Before anything imports kedro or mlflow: no telemetry, and a throw-away tracking store.
@@ -338,21 +339,45 @@ def project_copy(tmp_path: Path) -> Path:
     return copy_project(tmp_path / "project")
 
 
+# This worker's server of Kedro runs: each run a process of its own, forked from a server that
+# has imported Kedro, MLflow, torch and the project (tests/forked_kedro.py, docs/testing.md).
+KEDRO_SERVER = KedroServer()
+
+
 def kedro(project: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
     """Run the kedro CLI in ``project`` (a real session in its own process)."""
-    result = subprocess.run(
-        [sys.executable, "-m", "kedro", *args],
-        cwd=project,
-        capture_output=True,
-        text=True,
-        env=os.environ.copy(),
-        check=False,
-    )
+    result = KEDRO_SERVER.run(args, project, os.environ.copy())
     if check and result.returncode != 0:
         raise AssertionError(
             f"kedro {' '.join(args)} failed:\n{result.stdout[-4000:]}\n{result.stderr[-4000:]}"
         )
     return result
+
+
+def predict_cli(*args: str) -> subprocess.CompletedProcess:
+    """``ped-pipeline predict <args>`` as its own process (the console script's entry point)."""
+    return subprocess.run(
+        [sys.executable, "-m", "ped_pipeline", "predict", *args],
+        capture_output=True,
+        text=True,
+        check=False,
+        env=os.environ.copy(),
+    )
+
+
+def predict_cli_in_process(*args: str) -> subprocess.CompletedProcess:
+    """``ped-pipeline predict <args>`` in this process, through click as the console script calls
+    it (standalone: one ``Error:`` line and exit code 1 for a user error, 2 for a wrong command
+    line), without the seconds a new process takes to import torch and MLflow. An exception that
+    is not click's exit is raised here, with its traceback."""
+    from click.testing import CliRunner
+
+    from ped_pipeline.predict.cli import predict_command
+
+    result = CliRunner().invoke(predict_command, list(args), prog_name="ped-pipeline predict")
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        raise result.exception
+    return subprocess.CompletedProcess(args, result.exit_code, result.stdout, result.stderr)
 
 
 @pytest.fixture(scope="session")
@@ -397,15 +422,9 @@ def kedro_env(uri: str) -> dict[str, str]:
 
 
 def kedro_in(project: Path, uri: str, *args: str) -> subprocess.CompletedProcess:
-    """``kedro <args>`` in ``project`` against the store ``uri``; stdout and stderr captured."""
-    return subprocess.run(
-        [sys.executable, "-m", "kedro", *args],
-        cwd=project,
-        env=kedro_env(uri),
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    """``kedro <args>`` in ``project`` against the store ``uri`` (its own process, forked from
+    :data:`KEDRO_SERVER`); stdout and stderr captured."""
+    return KEDRO_SERVER.run(args, project, kedro_env(uri))
 
 
 @pytest.fixture(scope="session")
@@ -440,12 +459,15 @@ def sind_run(tmp_path_factory, sind_root: Path) -> SimpleNamespace:
     (``xdist_group("sind_run")``: one worker runs it); ``log`` is its ``info.log`` as the run left
     it (later runs in the project append to the file)."""
     project = copy_project(tmp_path_factory.mktemp("sind_run") / "project")
-    result = kedro_in(
-        project,
-        TRACKING_URI,
-        "run",
-        "--env=sind",
-        f"--params=raw_dir={sind_root},train.max_epochs=2",
+    # A new interpreter, not KEDRO_SERVER's fork: its console has what the imports say (warnings)
+    result = subprocess.run(
+        [sys.executable, "-m", "kedro", "run", "--env=sind"]
+        + [f"--params=raw_dir={sind_root},train.max_epochs=2"],
+        cwd=project,
+        env=kedro_env(TRACKING_URI),
+        capture_output=True,
+        text=True,
+        check=False,
     )
     if result.returncode != 0:
         raise AssertionError(

@@ -7,6 +7,7 @@ import json
 import subprocess
 
 import pytest
+from conftest import TINY_TRAIN
 from mlflow.tracking import MlflowClient
 
 pytestmark = pytest.mark.integration  # real kedro runs in project copies
@@ -59,14 +60,10 @@ def test_real_recordings_never_get_the_demo(project_copy, run_kedro, sind_root):
 
 
 def test_sind_stages_run_one_by_one_without_the_demo(project_copy, run_kedro, sind_root):
+    # a tiny encoder, 2 epochs: the test is that each stage runs from the files the one before wrote
+    params = f"raw_dir={sind_root},{TINY_TRAIN},train.max_epochs=2,reachability.progress=false"
     for stage in SIND_STAGES:
-        run_kedro(
-            project_copy,
-            "run",
-            "--env=sind",
-            f"--pipelines={stage}",
-            f"--params=raw_dir={sind_root},train.max_epochs=2",
-        )
+        run_kedro(project_copy, "run", "--env=sind", f"--pipelines={stage}", f"--params={params}")
     data = project_copy / "data"
     assert (data / "sind/08_reporting/table_i.csv").is_file()
     assert (data / "sind/07_model_output/predictor/manifest.json").is_file()

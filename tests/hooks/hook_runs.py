@@ -3,30 +3,31 @@ MLflow store of its own."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 
-from conftest import SMALL_DEMO, TINY_TRAIN, copy_project, kedro_env, kedro_in, store_uri
+from conftest import (
+    KEDRO_SERVER,
+    SMALL_DEMO,
+    TINY_TRAIN,
+    copy_project,
+    kedro_env,
+    kedro_in,
+    store_uri,
+)
+from forked_kedro import ForkedRun
 from mlflow.tracking import MlflowClient
 
 POLL_S = 0.5
 WAIT_S = 300  # a guard against a hung run, not a speed requirement
 
 
-def start_kedro(project: Path, uri: str, *args: str) -> subprocess.Popen:
-    """``kedro <args>`` in ``project`` as a real process, output to ``project/<n>.out``."""
+def start_kedro(project: Path, uri: str, *args: str) -> ForkedRun:
+    """``kedro <args>`` in ``project`` as a real process (forked from the kedro server), output to
+    ``project/<n>.out``."""
     out = project / f"{len(list(project.glob('*.out')))}.out"
-    return subprocess.Popen(
-        [sys.executable, "-m", "kedro", *args],
-        cwd=project,
-        env=kedro_env(uri),
-        stdout=out.open("w"),
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
+    return KEDRO_SERVER.start(args, project, kedro_env(uri), out, out)
 
 
 def wait_for(condition: Callable[[], object], what: str) -> object:

@@ -13,13 +13,14 @@ import re
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 from types import SimpleNamespace
 
 import pandas as pd
 import pytest
+from conftest import KEDRO_SERVER
+from forked_kedro import ForkedRun
 from hook_runs import SMALL_DEMO, TINY_TRAIN, copy_project, kedro_env, kedro_in, store_uri, wait_for
 
 from ped_pipeline.hooks.data_root import WAIT_VARIABLE
@@ -30,16 +31,11 @@ TRAINING_STARTS = "Running node: train_encoder_node"
 LONG_TRAIN = f"--params={TINY_TRAIN},train.max_epochs=100000"  # patience 0: trains until killed
 
 
-def start(project: Path, uri: str, name: str, *args: str, **env: str) -> subprocess.Popen:
-    """``kedro run <args>`` as a real process, its output in ``project/<name>.out``."""
-    return subprocess.Popen(
-        [sys.executable, "-m", "kedro", "run", *args],
-        cwd=project,
-        env={**kedro_env(uri), **env},
-        stdout=(project / f"{name}.out").open("w"),
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
+def start(project: Path, uri: str, name: str, *args: str, **env: str) -> ForkedRun:
+    """``kedro run <args>`` as a real process (forked from the kedro server), its output in
+    ``project/<name>.out``."""
+    out = project / f"{name}.out"
+    return KEDRO_SERVER.start(["run", *args], project, {**kedro_env(uri), **env}, out, out)
 
 
 def output(project: Path, name: str) -> str:
@@ -73,6 +69,10 @@ def project(tmp_path_factory) -> SimpleNamespace:
     ns.ok = ok
     ok("--pipelines=demo_data,data_processing", f"--params={SMALL_DEMO}")
     ok("--pipelines=train", f"--params={TINY_TRAIN},train.max_epochs=1")
+    ns.first_fit = root / "first_fit"  # this fit's normalisation: another fit's for later tests
+    ns.first_fit.mkdir()
+    for name in ("encoder_normalisation.json", "encoder_normalisation.json.stamp.json"):
+        shutil.copy(ns.models / name, ns.first_fit / name)
     return ns
 
 
@@ -137,11 +137,8 @@ def test_a_training_killed_between_its_saves_leaves_a_pair_that_embed_refuses(pr
 def test_a_normalisation_of_another_fit_is_refused_naming_both_files(project):
     models = project.models
     project.ok("--pipelines=train", f"--params={TINY_TRAIN},train.max_epochs=1")
-    kept = project.project / "older"
-    kept.mkdir()
-    for name in ("encoder_normalisation.json", "encoder_normalisation.json.stamp.json"):
-        shutil.copy(models / name, kept / name)
-    project.ok("--pipelines=train", f"--params={TINY_TRAIN},train.max_epochs=1")
+    kept = project.first_fit  # the normalisation of the fixture's training: another fit
+    assert fit_id(kept / "encoder_normalisation.json") != fit_id(models / "encoder_model.pt")
     project.ok("--pipelines=embed")
     whole = project.project / "whole"
     whole.mkdir()
@@ -176,14 +173,13 @@ def test_flipped_bytes_in_the_model_are_refused(project):
 
 
 def test_cv_folds_above_the_number_of_tracks_is_refused(project):
-    project.ok("--pipelines=embed,cluster")
     split = pd.read_parquet(project.project / "data/05_model_input/track_split.parquet")
     n_tracks = split["track_id"].str.replace(r"~\d+$", "", regex=True).nunique()
-    result = kedro_in(
+    result = kedro_in(  # one run: the stages before reachability write what it reads
         project.project,
         project.uri,
         "run",
-        "--pipelines=reachability",
+        "--pipelines=embed,cluster,reachability",
         f"--params=reachability.cv_folds={n_tracks + 1}",
     )
     assert result.returncode != 0

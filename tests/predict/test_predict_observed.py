@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import predict_cli, predict_cli_in_process
 
 from ped_pipeline.predict import (
     MethodPrediction,
@@ -162,15 +161,9 @@ def test_geojson_polygons_follow_the_zonotope_vertices() -> None:
 
 @pytest.mark.integration
 def test_cli_help_and_one_line_errors(tmp_path: Path) -> None:
-    def cli(*args: str) -> subprocess.CompletedProcess:
-        return subprocess.run(
-            [sys.executable, "-m", "ped_pipeline", "predict", *args],
-            capture_output=True,
-            text=True,
-            check=False,
-        )
-
-    shown = cli("--help")
+    """The last error through the console script's own process; the others through the same
+    click command in this process (conftest.predict_cli_in_process)."""
+    shown = predict_cli_in_process("--help")
     assert shown.returncode == 0 and "--track-id" in shown.stdout
     short = tmp_path / "Ped_smoothed_tracks.csv"  # SinD format: 5 samples of one pedestrian
     short.write_text(
@@ -178,14 +171,14 @@ def test_cli_help_and_one_line_errors(tmp_path: Path) -> None:
         + "\n".join(f"P1,{i},{100.1 * i},pedestrian,{0.1 * i},0,1,0,0,0" for i in range(5))
     )
     # The file must exist before a model is loaded; its window is the run's (the model's).
-    missing = cli(
+    missing = predict_cli_in_process(
         "--model", str(tmp_path), "--tracks", str(tmp_path / "none.csv"), "--out", "o.json"
     )
     assert missing.returncode == 1 and "none.csv: no such file" in missing.stderr
-    failed = cli(
+    assert predict_cli_in_process("--tracks", str(short)).returncode == 2
+    failed = predict_cli(
         "--model", str(tmp_path), "--tracks", str(short), "--out", str(tmp_path / "o.json")
     )
     assert failed.returncode == 1
     assert failed.stderr.strip().splitlines()[-1].startswith("Error: ")
     assert str(tmp_path) in failed.stderr.strip().splitlines()[-1]  # not a predictor folder
-    assert cli("--tracks", str(short)).returncode == 2

@@ -4,9 +4,6 @@ evaluation's sets, the CLI on a SinD and an xy file, and the MLflow model served
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 import urllib.error
 import urllib.request
 from pathlib import Path
@@ -15,6 +12,7 @@ import mlflow
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import predict_cli, predict_cli_in_process
 
 from ped_pipeline.predict import Observed, PredictInputError, read_track_file
 from ped_pipeline.predict.bundle import read_bundle
@@ -164,21 +162,13 @@ def test_bad_inputs_are_answered_and_the_next_request_served(predictor, sind_roo
     assert new.new_intersection and new.intersection == "Atlantis" and len(new.sets) == 48
 
 
-def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "ped_pipeline", "predict", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        check=False,
-        env=os.environ.copy(),
-    )
-
-
-def test_cli_on_a_sind_file_and_an_xy_file(sind_run, sind_root, tmp_path) -> None:
+def test_cli_on_a_sind_file_and_an_xy_file(sind_run, sind_root, tmp_path, monkeypatch) -> None:
+    """The first call is the console script's own process (the model from the run's URI, the
+    sets and their figure); the others go through the same click command in this process."""
+    monkeypatch.chdir(sind_run.project)
     model = f"runs:/{sind_run.run_id}/{MODEL_NAME}"
     out, png = tmp_path / "sets.geojson", tmp_path / "sets.png"
-    done = _cli(
+    done = predict_cli(
         "--model",
         model,
         "--tracks",
@@ -189,7 +179,6 @@ def test_cli_on_a_sind_file_and_an_xy_file(sind_run, sind_root, tmp_path) -> Non
         str(out),
         "--plot",
         str(png),
-        cwd=sind_run.project,
     )
     assert done.returncode == 0, done.stderr
     features = json.loads(out.read_text())["features"]
@@ -202,7 +191,7 @@ def test_cli_on_a_sind_file_and_an_xy_file(sind_run, sind_root, tmp_path) -> Non
     xy.write_text(
         "\n".join(f"{f} 7 {x:.6f} {y:.6f}" for f, x, y in track[["frame_id", "x", "y"]].to_numpy())
     )
-    done = _cli(
+    done = predict_cli_in_process(
         "--model",
         str(sind_run.folder),
         "--tracks",
@@ -215,7 +204,6 @@ def test_cli_on_a_sind_file_and_an_xy_file(sind_run, sind_root, tmp_path) -> Non
         "physics",
         "--out",
         str(out),
-        cwd=sind_run.project,
     )
     assert done.returncode == 0, done.stderr
     features = json.loads(out.read_text())["features"]
@@ -223,7 +211,7 @@ def test_cli_on_a_sind_file_and_an_xy_file(sind_run, sind_root, tmp_path) -> Non
 
     # a new intersection, named: served, flagged in the JSON and GeoJSON, said on stderr
     answers_json = tmp_path / "sets.json"
-    done = _cli(
+    done = predict_cli_in_process(
         "--model",
         str(sind_run.folder),
         "--tracks",
@@ -238,7 +226,6 @@ def test_cli_on_a_sind_file_and_an_xy_file(sind_run, sind_root, tmp_path) -> Non
         str(out),
         "--json",
         str(answers_json),
-        cwd=sind_run.project,
     )
     assert done.returncode == 0, done.stderr
     assert "intersection Xian is new to this run" in done.stderr
@@ -247,7 +234,7 @@ def test_cli_on_a_sind_file_and_an_xy_file(sind_run, sind_root, tmp_path) -> Non
     assert answers["baseline"]["status"] == "fallback_physics:no_own_intersection_history"
     assert answers["raw_clusters"]["level"] == 0.95 and answers["raw_clusters"]["fold"]
     assert all(f["properties"]["new_intersection"] for f in json.loads(out.read_text())["features"])
-    done = _cli(
+    done = predict_cli_in_process(
         "--model",
         str(sind_run.folder),
         "--tracks",
@@ -260,13 +247,12 @@ def test_cli_on_a_sind_file_and_an_xy_file(sind_run, sind_root, tmp_path) -> Non
         str(out),
         "--json",
         str(answers_json),
-        cwd=sind_run.project,
     )
     assert done.returncode == 0, done.stderr
     [raw] = json.loads(answers_json.read_text())
     assert raw["level"] is None and raw["calibration"] == "uncalibrated"
 
-    failed = _cli(
+    failed = predict_cli_in_process(
         "--model",
         model,
         "--tracks",
@@ -277,7 +263,6 @@ def test_cli_on_a_sind_file_and_an_xy_file(sind_run, sind_root, tmp_path) -> Non
         "teleport",
         "--out",
         str(out),
-        cwd=sind_run.project,
     )
     assert failed.returncode == 1
     assert failed.stderr.strip().splitlines()[-1].startswith("Error: unknown method(s)")
