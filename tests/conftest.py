@@ -105,17 +105,17 @@ ETHUCY_FILES = (
 
 
 HEAVIEST_FIRST = (
-    "default_demo",  # the 60-epoch default demo: the longest single test
+    "default_demo",  # the 60-epoch default demo: the longest single test (one run, all training)
+    "sind_run",  # kedro run --env=sind in a new interpreter, mlflow models serve, the CLI
     "tests/test_stages.py",  # seven stage runs on SinD, one by one
-    "tests/hooks/test_data_root.py",
-    "tests/scale/test_tune.py",
+    "tests/hooks/test_data_root.py",  # twelve runs, two trainings until killed
+    "tests/scale/test_tune.py",  # a local Ray cluster, twice
     "tests/pipelines/data_processing/test_data_processing_pipeline.py",
-    "sind_run",  # one kedro run --env=sind shared by three files, and mlflow models serve
-    "tests/predict/test_ethucy_predictor.py",  # an ETH/UCY run through the predictor (~240 s loaded)
-    "tests/scale/test_nested_selection.py",  # nested selection on SinD (~80 s loaded)
-    "tests/pipelines/train/test_train_pipeline.py",
     "small_demo_run",  # one small demo run shared by the metrics, viz and notebook tests
     "tests/hooks/test_run_status_and_provenance.py",
+    "tests/predict/test_ethucy_predictor.py",  # an ETH/UCY run through the predictor
+    "tests/pipelines/train/test_train_pipeline.py",
+    "tests/scale/test_nested_selection.py",  # nested selection on SinD
 )
 
 
@@ -178,6 +178,7 @@ def _no_process_unless_integration(item: pytest.Item) -> Iterator[None]:
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(subprocess.Popen, "_execute_child", refuse)
         patch.setattr("kedro.framework.session.KedroSession.create", refuse)
+        patch.setattr(KedroServer, "start", refuse)  # a run forked by a server started earlier
         yield
 
 
