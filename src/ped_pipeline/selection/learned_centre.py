@@ -33,7 +33,8 @@ def bank_forecast(
     if steps > bank.continuation.shape[1] - 1:
         raise ValueError(
             f"learned_centre forecasts at most {bank.continuation.shape[1] - 1} steps (the rows "
-            f"after a history chunk), reachability.steps is {steps}"
+            f"after a history chunk), reachability.steps is {steps}: leave learned_centre out "
+            "of reachability.methods, or make chunking.chunk_length longer than the horizon"
         )
     use = np.flatnonzero(bank.has_continuation)
     forecast = fit_forecast(
