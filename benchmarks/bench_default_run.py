@@ -58,6 +58,21 @@ def pin_to(cores: int):
     return lambda: os.sched_setaffinity(0, allowed)
 
 
+def run_environment(project: Path, cores: int) -> dict[str, str]:
+    """The environment of a run in ``project``: no telemetry, its own MLflow store, ``cores``
+    threads for numpy and torch."""
+    threads = str(cores)
+    return {
+        **os.environ,
+        "KEDRO_DISABLE_TELEMETRY": "1",
+        "MLFLOW_DISABLE_TELEMETRY": "true",
+        "MLFLOW_TRACKING_URI": f"sqlite:///{project / 'mlflow.db'}",
+        "OMP_NUM_THREADS": threads,
+        "MKL_NUM_THREADS": threads,
+        "OPENBLAS_NUM_THREADS": threads,
+    }
+
+
 def summary(project: Path) -> dict:
     """Sizes of what the run produced (whatever stages exist)."""
     out: dict = {}
@@ -102,16 +117,7 @@ def main() -> int:
 
     project = Path(tempfile.mkdtemp(prefix="ped_pipeline_bench_"))
     copy_project(project)
-    threads = str(args.cores)
-    env = {
-        **os.environ,
-        "KEDRO_DISABLE_TELEMETRY": "1",
-        "MLFLOW_DISABLE_TELEMETRY": "true",
-        "MLFLOW_TRACKING_URI": f"sqlite:///{project / 'mlflow.db'}",
-        "OMP_NUM_THREADS": threads,
-        "MKL_NUM_THREADS": threads,
-        "OPENBLAS_NUM_THREADS": threads,
-    }
+    env = run_environment(project, args.cores)
     command = [sys.executable, "-m", "kedro", "run"]
     command += [f"--params={args.params}"] if args.params else []
     command += [f"--env={args.env}"] if args.env else []

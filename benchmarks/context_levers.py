@@ -40,7 +40,7 @@ import pandas as pd
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_default_run import ROOT, copy_project, pin_to  # noqa: E402
+from bench_default_run import ROOT, copy_project, pin_to, run_environment  # noqa: E402
 
 PROTOCOLS = {
     "sind_test": {
@@ -124,16 +124,7 @@ def run_protocol(name: str, params: dict, args: argparse.Namespace) -> dict:
     config = project / "levers_run.yml"
     run = {"env": spec["env"], "pipelines": spec["pipelines"], "params": params}
     config.write_text(yaml.safe_dump({"run": run}))
-    threads = str(args.cores)
-    env = {
-        **os.environ,
-        "KEDRO_DISABLE_TELEMETRY": "1",
-        "MLFLOW_DISABLE_TELEMETRY": "true",
-        "MLFLOW_TRACKING_URI": f"sqlite:///{project / 'mlflow.db'}",
-        "OMP_NUM_THREADS": threads,
-        "MKL_NUM_THREADS": threads,
-        "OPENBLAS_NUM_THREADS": threads,
-    }
+    env = run_environment(project, args.cores)
     start = time.perf_counter()
     result = subprocess.run(
         [sys.executable, "-m", "kedro", "run", f"--config={config}"],

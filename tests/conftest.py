@@ -296,6 +296,26 @@ def sind_in_process(sind_root: Path) -> SimpleNamespace:
 
 
 @pytest.fixture(scope="session")
+def sind_chunk_context(sind_in_process: SimpleNamespace, sind_root: Path):
+    """The SinD sample's ``chunk_context`` as data_processing's ``join_chunk_context`` gives it
+    (its lights and lanelet maps), in this process."""
+    from ped_pipeline.pipelines.data_processing.nodes import join_chunk_context
+
+    params = project_parameters("sind", {"raw_dir": str(sind_root)})
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(PROJECT_ROOT)  # the lanelet maps' paths are relative to the project
+        table, _, _ = join_chunk_context(
+            sind_in_process.chunks,
+            str(sind_root),
+            params["dt"],
+            params["intersections"],
+            params["context"],
+            params["reachability"]["regions"],
+        )
+    return table
+
+
+@pytest.fixture(scope="session")
 def demo_in_process(tmp_path_factory) -> SimpleNamespace:
     """The small demo (:data:`SMALL_DEMO`) generated and processed in this process, as ``kedro run
     --pipelines=demo_data,data_processing`` gives it (``demo_processed``): its tracks, chunks,

@@ -13,11 +13,10 @@ import mlflow  # noqa: F401 (project_parameters imports it; its first import run
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import PROJECT_ROOT, SIND, project_parameters
+from conftest import SIND, project_parameters
 from frame_fixture import sind_predictor
 
 from ped_pipeline.encoder import embed_raw_chunks
-from ped_pipeline.pipelines.data_processing.nodes import join_chunk_context
 from ped_pipeline.predict import Observed, PredictInputError
 from ped_pipeline.predict.frame import HistoryCache, history_cache
 from ped_pipeline.reachability import ReachabilityOptions
@@ -255,19 +254,11 @@ def test_mondrian_answers_scale_by_the_pedestrians_group(predictor, sind_in_proc
     assert all("pooled λ: context group red/" in a.calibration for a in unseen)
 
 
-def test_context_clusters_groups_queries_by_their_live_context(sind_in_process, sind_root):
+def test_context_clusters_groups_queries_by_their_live_context(
+    sind_in_process, sind_root, sind_chunk_context
+):
     params = project_parameters("sind", {"raw_dir": str(sind_root)})
-    with pytest.MonkeyPatch.context() as patch:
-        patch.chdir(PROJECT_ROOT)  # the lanelet maps' paths are relative to the project
-        chunk_context, _, _ = join_chunk_context(
-            sind_in_process.chunks,
-            str(sind_root),
-            params["dt"],
-            params["intersections"],
-            params["context"],
-            params["reachability"]["regions"],
-        )
-    predictor = sind_predictor(sind_in_process, params, sind_root, chunk_context)
+    predictor = sind_predictor(sind_in_process, params, sind_root, sind_chunk_context)
     assert "context_clusters" in predictor.methods
     frame = windows(sind_in_process.tracks, 8)
     unknown = predictor.predict_frame(frame, methods="context_clusters", level=0.9)

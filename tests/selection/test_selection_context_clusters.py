@@ -9,6 +9,7 @@ from collections import Counter
 import numpy as np
 import pandas as pd
 import pytest
+from test_selection_clusters import _bank
 
 from ped_pipeline.clustering import build_index, raw_vectors
 from ped_pipeline.reachability import ReachabilityOptions
@@ -33,7 +34,6 @@ from ped_pipeline.selection.history import HistoryBank, heading
 from ped_pipeline.selection.methods import methods
 from ped_pipeline.selection.prediction import choose
 from ped_pipeline.selection.settings import CONTEXT, RAW, SelectionSettings
-from ped_pipeline.trajectories import DT, chunk_tracks
 
 # Bank position → (signal_state, region, motion) at the chunk's t₀. Positions: the bank's chunk
 # order, P0#0, P0#1, P1#0 … P5#1; P0–P2 walk east (cluster 0), P3–P5 north (cluster 1).
@@ -62,32 +62,8 @@ OWN_CONTEXT = {
 @pytest.fixture(scope="module")
 def bank() -> HistoryBank:
     """Six walkers of 100 rows (two full chunks each): three eastward at y = 0, 2, 4, three
-    northward at x = 50, 52, 54."""
-    rows = []
-    for i in range(6):
-        t = np.arange(100) * DT
-        east = i < 3
-        vx, vy = (1.2, 0.0) if east else (0.0, 1.2)
-        x0, y0 = (0.0, 2.0 * i) if east else (50.0 + 2.0 * i, 0.0)
-        rows.append(
-            pd.DataFrame(
-                {
-                    "intersection": "A",
-                    "recording": "A/r",
-                    "track_id": f"A/r/P{i}",
-                    "frame": np.arange(100),
-                    "t": t,
-                    "x": x0 + vx * t,
-                    "y": y0 + vy * t,
-                    "vx": vx,
-                    "vy": vy,
-                    "ax": 0.0,
-                    "ay": 0.0,
-                }
-            )
-        )
-    chunks, _ = chunk_tracks(pd.concat(rows, ignore_index=True))
-    return HistoryBank.from_chunks(chunks)
+    northward at x = 50, 52, 54 (test_selection_clusters' bank)."""
+    return _bank()
 
 
 def _chunk_context(bank: HistoryBank) -> pd.DataFrame:

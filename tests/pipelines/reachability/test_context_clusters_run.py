@@ -7,9 +7,8 @@ from __future__ import annotations
 
 import pandas as pd
 import pytest
-from conftest import PROJECT_ROOT, project_parameters
+from conftest import project_parameters
 
-from ped_pipeline.pipelines.data_processing.nodes import join_chunk_context
 from ped_pipeline.pipelines.method_resources.nodes import (
     add_chunk_context,
     assemble_method_resources,
@@ -28,18 +27,9 @@ METHODS = ["raw_clusters", "context_clusters", "physics"]
 
 
 @pytest.fixture(scope="module")
-def context_run(sind_in_process, sind_root):
+def context_run(sind_in_process, sind_root, sind_chunk_context):
     params = project_parameters("sind", {"raw_dir": str(sind_root)})
-    with pytest.MonkeyPatch.context() as patch:
-        patch.chdir(PROJECT_ROOT)  # regions files are relative to the project
-        chunk_context, _, _ = join_chunk_context(
-            sind_in_process.chunks,
-            str(sind_root),
-            params["dt"],
-            params["intersections"],
-            params["context"],
-            params["reachability"]["regions"],
-        )
+    chunk_context = sind_chunk_context
     reachability = {**params["reachability"], "methods": METHODS, "n_jobs": 1, "progress": False}
     evaluation = {**params["evaluation"], "context_clusters": {"space": "raw", "min_history": 10}}
     without_context = assemble_method_resources(
