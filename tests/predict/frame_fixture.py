@@ -17,6 +17,7 @@ from ped_pipeline.clustering.space import fit_table_space
 from ped_pipeline.encoder import TrajectoryEncoder, embed_raw_chunks
 from ped_pipeline.encoder.model import EncoderSettings
 from ped_pipeline.encoder.normalisation import fit_normaliser
+from ped_pipeline.evaluation.adaptive import ADAPTIVE_SUFFIX, DifficultyModel
 from ped_pipeline.predict.bundle import assemble_bundle
 from ped_pipeline.predict.predictor import Predictor
 from ped_pipeline.selection.instances import build_instances
@@ -41,11 +42,14 @@ def sind_predictor(
     params: dict,
     raw_root: Path,
     chunk_context: pd.DataFrame | None = None,
+    difficulty: DifficultyModel | None = None,
 ) -> Predictor:
     """The predictor of ``sind`` (``data_processing_in_process`` of the sample) with the run's
     ``params`` (``project_parameters("sind", ...)``), every method answering, calibrated at 0.9
     with made-up λ_k = 1 + k/48 for every method; ``chunk_context``: the chunks' context (for
-    ``context_clusters``' groups; None: every history chunk's context unknown)."""
+    ``context_clusters``' groups; None: every history chunk's context unknown); ``difficulty``:
+    an adaptive calibration's model (every method then also as ``<method>_adaptive``, its λ_k
+    = 2 + k/48)."""
     chunks, split = sind.chunks, sind.track_split
     history = chunk_history(chunks, split)
     _, raw = fit_raw_space(chunks, history, params["cluster"])
@@ -66,6 +70,12 @@ def sind_predictor(
                       "rank": 91, "lambda": 1.0 + steps / 48})
         for m in (*METHODS, "physics")
     )  # fmt: skip
+    if difficulty is not None:
+        adaptive = calibration.assign(
+            method=calibration["method"] + ADAPTIVE_SUFFIX,
+            **{"lambda": 2.0 + calibration["step"] / 48},
+        )
+        calibration = pd.concat([calibration, adaptive], ignore_index=True)
     parameters = {
         "reachability": params["reachability"],
         "cluster": params["cluster"],
@@ -89,6 +99,7 @@ def sind_predictor(
         encoder=encoder,
         normalisation=normaliser.to_dict(),
         calibration=calibration,
+        difficulty=difficulty,
         chunk_context=chunk_context,
     )
     return Predictor.from_bundle(bundle)

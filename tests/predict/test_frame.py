@@ -17,10 +17,13 @@ from conftest import SIND, project_parameters
 from frame_fixture import sind_predictor
 
 from ped_pipeline.encoder import embed_raw_chunks
+from ped_pipeline.evaluation.adaptive import difficulty_features, fit_fold_difficulties
+from ped_pipeline.evaluation.calibration import AdaptiveSettings
 from ped_pipeline.predict import Observed, PredictInputError
 from ped_pipeline.predict.frame import HistoryCache, history_cache
 from ped_pipeline.reachability import ReachabilityOptions
 from ped_pipeline.selection.clusters import MethodState
+from ped_pipeline.selection.instances import build_instances
 from ped_pipeline.selection.unions import SetUnion
 
 FEATURES = ["x", "y", "vx", "vy", "ax", "ay"]
@@ -288,3 +291,45 @@ def test_learned_centre_is_the_box_moved_onto_the_forecast(predictor, sind_in_pr
         for k, (b, c) in enumerate(zip(box.sets, centred.sets, strict=True)):
             np.testing.assert_array_equal(c.zonotope.generators, b.zonotope.generators)
             np.testing.assert_allclose(c.zonotope.center, p0 + forecast[i, k], atol=1e-12)
+
+
+def test_adaptive_answers_scale_the_base_sets_by_lambda_times_difficulty(
+    sind_in_process, sind_root, sind_chunk_context
+):
+    params = project_parameters("sind", {"raw_dir": str(sind_root)})
+    train = sind_in_process.track_split.query("split == 'train'")["track_id"]
+    instances = build_instances(sind_in_process.tracks, None)
+    settings = AdaptiveSettings(enabled=True, quantiles=(0.5,), exponents=(1.0,))
+    model = fit_fold_difficulties(
+        instances,
+        sind_in_process.chunks,
+        sind_chunk_context,
+        {"validation": set(train)},
+        settings=settings,
+        dt=params["dt"],
+    )["validation"]
+    predictor = sind_predictor(sind_in_process, params, sind_root, difficulty=model)
+    assert {"physics_adaptive", "raw_clusters_adaptive"} <= set(predictor.methods)
+    frame = windows(sind_in_process.tracks, 4)
+    names = ["physics", "physics_adaptive", "raw_clusters", "raw_clusters_adaptive"]
+    raw = predictor.predict_frame(frame, methods=["physics", "raw_clusters"], level="none")
+    got = predictor.predict_frame(frame, methods=names, level=0.9)
+    single = predictor.predict(frame, methods=names, level=0.9)
+    for a, b in zip(got, single, strict=True):  # the frame path equals the one-at-a-time one
+        assert a.to_dict(with_sets=False) == b.to_dict(with_sets=False)
+        assert_same_sets(a, b)
+    # d_k(x) of each window, from the model on its features (positions and live context)
+    for p, (who, rows) in enumerate(frame.groupby("pedestrian", sort=False)):
+        answers = {a.method: a for a in got[4 * p : 4 * p + 4]}
+        live = {**answers["physics"].context, "chunk_id": who}
+        values = {who: rows[FEATURES].to_numpy()[-50:]}
+        table = pd.DataFrame({"instance_id": [who], "chunk_id": [who]})
+        d = model.predict(
+            difficulty_features(table, values, pd.DataFrame([live]), settings, params["dt"])
+        )[0]
+        for name in ("physics", "raw_clusters"):
+            plain, adaptive = raw[2 * p + (name == "raw_clusters")], answers[f"{name}_adaptive"]
+            assert plain.method == name and "adaptive" in adaptive.calibration
+            for k, (u, s) in enumerate(zip(plain.sets, adaptive.sets, strict=True), start=1):
+                factor = (2.0 + k / 48) * d[k - 1]
+                np.testing.assert_allclose(s.zonotope.generators, factor * u.zonotope.generators)

@@ -17,7 +17,8 @@ import pandas as pd
 from ped_pipeline.selection.engine import run_methods
 from ped_pipeline.selection.settings import ReachabilitySettings
 
-from .calibration import calibrate, gauge_table
+from .adaptive import difficulty_table, difficulty_tracks, fit_fold_difficulties, with_adaptive
+from .calibration import ALL_FOLDS, AdaptiveSettings, calibrate, gauge_table
 from .method_table import ClusterProducts, method_table
 
 SELECTION_SPLITS = ("train", "validation")  # the tracks a choice of settings or method may see
@@ -39,10 +40,14 @@ def inner_cv_gauges(  # noqa: PLR0913 (the engine's inputs)
     methods: Sequence[str],
     inner_folds: int,
     n_jobs: int = 1,
+    adaptive: AdaptiveSettings | None = None,
 ) -> pd.DataFrame:
     """The gauge table (``calibration.gauge_table``) of ``methods`` over the train + validation
     tracks' instances, each predicted in an inner CV by track of ``inner_folds`` folds with
-    history from the other folds (whatever ``settings.cv_by`` the run's own evaluation uses)."""
+    history from the other folds (whatever ``settings.cv_by`` the run's own evaluation uses).
+    With ``adaptive`` enabled also every method as ``<method>_adaptive``: each inner fold's
+    gauges divided by the difficulty fitted on that fold's history tracks (``products``'
+    ``chunk_context`` gives its context features), as the run's own CV does."""
     pool = selection_tracks(track_split)
     kept = set(pool["track_id"])
     chunks = chunks[chunks["track_id"].isin(kept)]
@@ -66,6 +71,19 @@ def inner_cv_gauges(  # noqa: PLR0913 (the engine's inputs)
         options=inner.options,
         methods=method_table(inner, instances, chunks, pool, products),
     )
+    if adaptive is not None and adaptive.enabled and len(rows):
+        context = products.chunk_context
+        if context is None:
+            context = pd.DataFrame({"chunk_id": pd.Series(dtype=str)})
+        tracks = difficulty_tracks(instances, pool, inner)
+        tracks.pop(ALL_FOLDS)  # each inner fold's model; none for new pedestrians here
+        models = fit_fold_difficulties(
+            instances, chunks, context, tracks, settings=adaptive, dt=inner.options.dt
+        )
+        difficulty = difficulty_table(
+            models, rows, instances, chunks, context, dt=inner.options.dt, per_fold=True
+        )
+        rows = with_adaptive(rows, difficulty)
     return gauge_table(rows)
 
 

@@ -21,6 +21,8 @@ folder) and what :meth:`Predictor.from_folder` reads::
       regions.json                  the intersections' regions
       calibration.parquet           the λ table (optional: without it, answers are uncalibrated)
       mondrian_calibration.parquet  λ per context group (optional: a run with calibration.mondrian)
+      difficulty.pkl                the adaptive calibration's difficulty model for new
+                                    pedestrians (optional: a run with calibration.adaptive)
       default_method.json           the run's default method: the smallest calibrated mean area at
                                     predict.level on its train + validation tracks, and the table
                                     it was chosen from (optional: older folders have none, and
@@ -30,6 +32,7 @@ folder) and what :meth:`Predictor.from_folder` reads::
 from __future__ import annotations
 
 import json
+import pickle
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -40,6 +43,7 @@ from ped_pipeline.clustering import ClusterIndex
 from ped_pipeline.clustering.index import index_sidecar, read_index, write_index
 from ped_pipeline.encoder import TrajectoryEncoder
 from ped_pipeline.encoder.checkpoint import checkpoint_bytes, model_from_bytes
+from ped_pipeline.evaluation.adaptive import DifficultyModel
 from ped_pipeline.evaluation.calibration import PREDICTOR_FOLDS
 from ped_pipeline.hashing import file_sha256
 
@@ -77,6 +81,7 @@ class PredictorBundle:
     default_method: dict[str, Any] | None = None
     mondrian_calibration: pd.DataFrame | None = None
     history_context: pd.DataFrame | None = None
+    difficulty: DifficultyModel | None = None
 
 
 def write_bundle(bundle: PredictorBundle, folder: str | Path) -> Path:
@@ -103,6 +108,8 @@ def write_bundle(bundle: PredictorBundle, folder: str | Path) -> Path:
         bundle.history_embeddings.to_parquet(root / "history_embeddings.parquet", index=False)
     if bundle.history_context is not None:
         bundle.history_context.to_parquet(root / "history_context.parquet", index=False)
+    if bundle.difficulty is not None:  # scikit-learn's trees: pickled, checked by the manifest
+        (root / "difficulty.pkl").write_bytes(pickle.dumps(bundle.difficulty))
     if bundle.calibration is not None:
         bundle.calibration.to_parquet(root / "calibration.parquet", index=False)
     if bundle.mondrian_calibration is not None:
@@ -154,6 +161,7 @@ def read_bundle(folder: str | Path) -> PredictorBundle:
         default_method=optional("default_method.json", lambda p: json.loads(p.read_text())),
         mondrian_calibration=optional("mondrian_calibration.parquet", pd.read_parquet),
         history_context=optional("history_context.parquet", pd.read_parquet),
+        difficulty=optional("difficulty.pkl", lambda p: pickle.loads(p.read_bytes())),  # noqa: S301 (checked against the manifest)
     )
 
 
@@ -180,6 +188,7 @@ def assemble_bundle(  # noqa: PLR0913 (one argument per product of the run)
     default_method: dict[str, Any] | None = None,
     mondrian_calibration: pd.DataFrame | None = None,
     chunk_context: pd.DataFrame | None = None,
+    difficulty: DifficultyModel | None = None,
 ) -> PredictorBundle:
     """The bundle of a run: the history of its evaluation without cross-validation (train +
     validation tracks, ``engine.plan_folds``), labelled; the physics a_max resolved as the
@@ -226,6 +235,7 @@ def assemble_bundle(  # noqa: PLR0913 (one argument per product of the run)
         default_method=default_method,
         mondrian_calibration=mondrian_calibration,
         history_context=chunk_context,
+        difficulty=difficulty,
     )
 
 

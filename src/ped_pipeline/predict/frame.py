@@ -461,12 +461,13 @@ def predict_windows(
     lambdas, calibration = predictor._lambdas(names, level)
     where = [predictor._intersection(o) for o in batch]
     infos = predictor._infos(batch, where, labelled=LABELING in names)
-    ctx = _with_batched_index(predictor._with_queries(infos, names), infos, names)
+    bases = [predictor.base_method(name) for name in names]
+    ctx = _with_batched_index(predictor._with_queries(infos, bases), infos, bases)
     steps, options = predictor.steps, ctx.options
     deferred = _DeferredCore(history_cache(predictor), steps, options)
     outcomes: dict[tuple[int, str], Outcome] = {}
     waiting = []
-    for name in names:
+    for name in dict.fromkeys(predictor.base_method(n) for n in names):  # each computed once
         if name in BOX_METHODS:  # no history: answered by the predictor's own sets below
             continue
         select, core = predictor.table[name].select, deferred.core(_cached(ctx, name))
@@ -486,12 +487,22 @@ def predict_windows(
             outcomes[i, name] = replace(outcomes[i, name], result=result)
         else:
             outcomes[i, name] = choose(infos[i], ctx, predictor.table[name].select, steps)
+    difficulty = predictor._difficulties(infos, names)
     out = []
     for i, (info, obs) in enumerate(zip(infos, batch, strict=True)):
         for name in names:
+            base = predictor.base_method(name)
             out.append(
                 _answer(
-                    predictor, ctx, info, obs, name, outcomes.get((i, name)), lambdas, calibration
+                    predictor,
+                    ctx,
+                    info,
+                    obs,
+                    name,
+                    outcomes.get((i, base)),
+                    lambdas,
+                    calibration,
+                    None if difficulty is None or base == name else difficulty[i],
                 )
             )
     return out
@@ -506,15 +517,26 @@ def _answer(  # noqa: PLR0913, PLR0917 (the parts of one answer)
     outcome: Outcome | None,
     lambdas: dict[str, np.ndarray],
     calibration: Calibration,
+    difficulty: np.ndarray | None = None,
 ) -> MethodPrediction:
-    """One pedestrian's answer by one method from its batched outcome, built as
-    :meth:`Predictor.predict` builds it (``Predictor._answer_of``)."""
+    """One pedestrian's answer by one method from its batched outcome (of its base method, for
+    ``<method>_adaptive`` scaled by λ_k × ``difficulty``), built as :meth:`Predictor.predict`
+    builds it (``Predictor._answer_of``)."""
+    base = predictor.base_method(name)
     if outcome is None:  # a box method asked for (physics, learned_centre)
-        outcome, sets = predictor._deliver(info, name, ctx)
+        outcome, sets = predictor._deliver(info, base, ctx)
     elif outcome.result is None:  # fallen to the physics bound
         _, sets = deliver(info, ctx, None, predictor.steps, predictor.a_max)
     else:
         sets = outcome.result.sets
     return predictor._answer_of(
-        obs, info, name, outcome, sets, predictor._assignment(name, info, ctx), lambdas, calibration
+        obs,
+        info,
+        name,
+        outcome,
+        sets,
+        predictor._assignment(base, info, ctx),
+        lambdas,
+        calibration,
+        difficulty=difficulty,
     )

@@ -28,6 +28,7 @@ from shapely.geometry import shape
 
 from ped_pipeline.encoder import Normaliser, TrajectoryEncoder, embed_raw_chunks
 from ped_pipeline.encoder.embed import EmbedSettings
+from ped_pipeline.evaluation.adaptive import ADAPTIVE_SUFFIX, DifficultyModel, difficulty_features
 from ped_pipeline.evaluation.calibration import PREDICTOR_FOLDS, CalibrationSettings
 from ped_pipeline.evaluation.context_coverage import GROUP, GROUP_SEPARATOR
 from ped_pipeline.evaluation.settings import EvaluationSettings
@@ -112,6 +113,9 @@ class Predictor:
         forecast: ``learned_centre``'s forecast, fitted on the run's history (train + validation
             tracks) as the evaluation fits it on a fold's bank; None when the run has no
             ``learned_centre`` (then the method is not served).
+        difficulty: the run's locally adaptive calibration (``calibration.adaptive``): the
+            difficulty model for new pedestrians; every method is then also served as
+            ``<method>_adaptive``, its sets scaled by λ_k × the pedestrian's d_k(x) (None: off).
     """
 
     context: FoldContext
@@ -136,6 +140,7 @@ class Predictor:
     mondrian: pd.DataFrame | None = None
     mondrian_columns: tuple[str, ...] = ()
     forecast: Forecast | None = None
+    difficulty: DifficultyModel | None = None
     _lambda_cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __deepcopy__(self, memo: dict) -> Predictor:
@@ -217,6 +222,7 @@ class Predictor:
                 CalibrationSettings.from_params(params.get("calibration") or {}).mondrian or ()
             ),
             forecast=forecast,
+            difficulty=bundle.difficulty,
         )
 
     @classmethod
@@ -268,7 +274,38 @@ class Predictor:
     @property
     def methods(self) -> tuple[str, ...]:
         """Every method this predictor answers (the physics bound included)."""
-        return (*self.table, PHYSICS, *((LEARNED_CENTRE,) if self.forecast is not None else ()))
+        plain = (*self.table, PHYSICS, *((LEARNED_CENTRE,) if self.forecast is not None else ()))
+        if self.difficulty is None:
+            return plain
+        return (*plain, *(f"{name}{ADAPTIVE_SUFFIX}" for name in plain))
+
+    def base_method(self, name: str) -> str:
+        """The method whose sets an answer of ``name`` scales: ``name`` itself, or for
+        ``<method>_adaptive`` (a run with adaptive calibration) ``<method>``."""
+        if self.difficulty is not None and name.endswith(ADAPTIVE_SUFFIX):
+            return name[: -len(ADAPTIVE_SUFFIX)]
+        return name
+
+    def _difficulties(
+        self, infos: Sequence[InstanceInfo], names: Sequence[str]
+    ) -> np.ndarray | None:
+        """d_1 … d_S (B, S) of every pedestrian (the run's difficulty model on the features of
+        its observed window and live context, as the evaluation's on a chunk's), or None when no
+        ``<method>_adaptive`` is asked."""
+        if not any(self.base_method(name) != name for name in names):
+            return None
+        ids = [info.chunk_id for info in infos]
+        context = pd.DataFrame(
+            [{**(info.context or {}), "chunk_id": info.chunk_id} for info in infos]
+        )
+        features = difficulty_features(
+            pd.DataFrame({"instance_id": ids, "chunk_id": ids}),
+            {info.chunk_id: info.past for info in infos},
+            context,
+            self.difficulty.settings,
+            self.context.options.dt,
+        )
+        return self.difficulty.predict(features)[:, : self.steps]
 
     @property
     def levels(self) -> tuple[float, ...]:
@@ -322,10 +359,19 @@ class Predictor:
         lambdas, calibration = self._lambdas(names, level)
         where = [self._intersection(o) for o in batch]
         infos = self._infos(batch, where, labelled=LABELING in names)
-        ctx = self._with_queries(infos, names)
+        ctx = self._with_queries(infos, [self.base_method(name) for name in names])
+        difficulty = self._difficulties(infos, names)
         return [
-            self._answer(obs, info, name, ctx, lambdas, calibration)
-            for info, obs in zip(infos, batch, strict=True)
+            self._answer(
+                obs,
+                info,
+                name,
+                ctx,
+                lambdas,
+                calibration,
+                None if difficulty is None else difficulty[i],
+            )
+            for i, (info, obs) in enumerate(zip(infos, batch, strict=True))
             for name in names
         ]
 
@@ -337,12 +383,23 @@ class Predictor:
         ctx: FoldContext,
         lambdas: Mapping[str, np.ndarray],
         calibration: Calibration,
+        difficulty: np.ndarray | None = None,
     ) -> MethodPrediction:
         """One method's answer for one pedestrian: the evaluation's path (``engine.deliver``),
-        R_k scaled by the method's λ_k, labelled with the calibration and the place."""
-        outcome, sets = self._deliver(info, name, ctx)
+        R_k scaled by the method's λ_k (× ``difficulty`` d_k for ``<method>_adaptive``),
+        labelled with the calibration and the place."""
+        base = self.base_method(name)
+        outcome, sets = self._deliver(info, base, ctx)
         return self._answer_of(
-            obs, info, name, outcome, sets, self._assignment(name, info, ctx), lambdas, calibration
+            obs,
+            info,
+            name,
+            outcome,
+            sets,
+            self._assignment(base, info, ctx),
+            lambdas,
+            calibration,
+            difficulty=None if base == name else difficulty,
         )
 
     def _deliver(
@@ -370,6 +427,7 @@ class Predictor:
         calibration: Calibration,
         frame_flag: str | None = None,
         calibrated_as: str | None = None,
+        difficulty: np.ndarray | None = None,
     ) -> MethodPrediction:
         """The answer from a computed outcome and its sets R_0 … R_S (the one builder of answers:
         :meth:`predict` and the frame path alike): R_k scaled by λ_k of ``calibrated_as`` (default
@@ -377,6 +435,10 @@ class Predictor:
         Mondrian calibration, labelled."""
         clusters, distance = assignment
         scale, calibration = self._scale(calibrated_as or name, info, lambdas, calibration)
+        if difficulty is not None and scale is not None:  # locally adaptive: λ_k·d_k(x)
+            scale = scale * difficulty
+            how = "adaptive: λ_k × the pedestrian's difficulty d_k(x)"
+            calibration = replace(calibration, label=f"{calibration.label}; {how}")
         return MethodPrediction(
             pedestrian=obs.pedestrian,
             intersection=info.intersection,

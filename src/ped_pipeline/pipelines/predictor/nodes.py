@@ -10,7 +10,7 @@ from mlflow.exceptions import MlflowException
 from mlflow.protos.databricks_pb2 import INVALID_PARAMETER_VALUE
 
 from ped_pipeline.encoder import TrajectoryEncoder
-from ped_pipeline.evaluation.calibration import CalibrationSettings
+from ped_pipeline.evaluation.calibration import PREDICTOR_FOLDS, CalibrationSettings
 from ped_pipeline.evaluation.inner_cv import inner_cv_gauges
 from ped_pipeline.evaluation.method_table import MethodResources
 from ped_pipeline.predict import PredictInputError
@@ -36,8 +36,10 @@ def choose_default(
     """The run's default method (``predict.default_method``): every method of the run in an
     inner CV by track (``predict.inner_folds`` folds) over the train + validation tracks, with
     the run's encoder (no retraining) and cluster spaces fitted per fold; the smallest
-    calibrated mean area at ``predict.level``, the box when nothing beats it. The table (CSV in
-    08_reporting) and the choice (for the predictor folder)."""
+    calibrated mean area at ``predict.level``, the box when nothing beats it; with
+    ``calibration.adaptive`` enabled every method also as ``<method>_adaptive`` (a difficulty
+    fitted per inner fold on its history tracks). The table (CSV in 08_reporting) and the choice
+    (for the predictor folder)."""
     settings = PredictSettings.from_params(predict)
     calibration_settings = CalibrationSettings.from_params(calibration)
     settings.check_level(calibration_settings.levels)
@@ -60,11 +62,11 @@ def choose_default(
         methods=resources.settings.methods,
         inner_folds=settings.inner_folds,
         n_jobs=resources.settings.n_jobs,
+        adaptive=calibration_settings.adaptive,
     )
     choice = choose_default_method(
         gauges,
         settings.level,
-        resources.settings.methods,
         resamples=calibration_settings.resamples,
         interval=calibration_settings.interval,
         seed=calibration_settings.seed,
@@ -88,6 +90,7 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
     calibration: pd.DataFrame,
     default_method: dict,
     mondrian_calibration: pd.DataFrame,
+    difficulty_models: dict,
     reachability: dict,
     cluster: dict,
     evaluation: dict,
@@ -105,7 +108,9 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
     data's ``dt``; ``chunking``: the observed window a query must fill) and the default method
     (:func:`choose_default`); ``context`` and ``calibration_params``: how the live context of a
     query is derived and, with ``calibration.mondrian``, its group (``mondrian_calibration``: λ
-    per group, empty without it)."""
+    per group, empty without it); ``difficulty_models``: the adaptive calibration's difficulty
+    per fold label, the one for new pedestrians kept (``all`` with CV, ``validation`` without;
+    ``{}`` when the option is off)."""
     parameters = {
         "reachability": with_dt(reachability, dt),
         "cluster": cluster,
@@ -137,6 +142,9 @@ def assemble_predictor(  # noqa: PLR0913, PLR0917 (a Kedro node: one argument pe
         default_method=default_method,
         mondrian_calibration=mondrian_calibration if len(mondrian_calibration) else None,
         chunk_context=products.chunk_context,
+        difficulty=next(
+            (difficulty_models[k] for k in PREDICTOR_FOLDS if k in difficulty_models), None
+        ),
     )
     logger.info(
         "predictor: %d history chunks of %d intersections, a_max %.3f m/s², %s, default %s",

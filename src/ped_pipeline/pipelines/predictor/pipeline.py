@@ -32,6 +32,7 @@ def create_pipeline(**kwargs) -> Pipeline:
                         "calibration",
                         "default_method",
                         "mondrian_calibration",
+                        "difficulty_models",
                     )
                 }
                 | {
