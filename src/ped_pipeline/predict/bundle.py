@@ -199,7 +199,8 @@ def assemble_bundle(  # noqa: PLR0913 (one argument per product of the run)
     ``default_method``: the run's choice (``predict.default_method``), kept as it is.
     ``mondrian_calibration``: the run's λ per context group; its rows of the folds kept from the
     λ table are kept (none: the predictor answers with the pooled λ). ``chunk_context``: the
-    run's context per chunk; the history chunks' rows are kept (``context_clusters``' groups)."""
+    run's context per chunk; the history chunks' rows are kept (``context_clusters``' groups).
+    ``difficulty``: the adaptive calibration's model for new pedestrians, kept as it is."""
     from ped_pipeline.selection.engine import plan_folds, resolve_a_max
     from ped_pipeline.selection.settings import ReachabilityConfig
 
