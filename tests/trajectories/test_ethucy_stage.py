@@ -124,7 +124,8 @@ ETHUCY_REACHABILITY_KEYS = ("intersections", "cv_folds", "cv_by", "steps", "v0",
 def test_the_environment_changes_only_the_causal_window_of_the_ingest():
     """conf/ethucy sets ``ingest.causal_window`` alone; every other ingest key is base's (the
     environment's parameters merge into base's key by key), and the SinD-chosen settings of
-    conf/base reach the run unchanged."""
+    conf/base reach the run unchanged but the adaptive difficulty's velocity rows, which the
+    8-row window bounds (2 · v0_rows + 1 ≤ 8)."""
     import yaml
     from conftest import PROJECT_ROOT
 
@@ -132,8 +133,10 @@ def test_the_environment_changes_only_the_causal_window_of_the_ingest():
     assert PARAMS["ingest"] == {**base["ingest"], "causal_window": 3}
     assert base["ingest"]["causal_window"] == 7  # SinD's, at 10 Hz
     base_params = project_parameters("base", {})
-    for section in ("evaluation", "cluster", "calibration", "predict", "train", "embed"):
+    for section in ("evaluation", "cluster", "predict", "train", "embed"):
         assert PARAMS[section] == base_params[section], section
+    adaptive = {**base_params["calibration"]["adaptive"], "v0_rows": 3}
+    assert PARAMS["calibration"] == {**base_params["calibration"], "adaptive": adaptive}
     reachability = {
         k: v for k, v in PARAMS["reachability"].items() if k not in ETHUCY_REACHABILITY_KEYS
     }
