@@ -75,7 +75,7 @@ def difficulty_features(
     if length < 2 * rows + 1:
         raise ValueError(
             f"calibration.adaptive.v0_rows={rows} needs observed chunks of at least {2 * rows + 1} "
-            f"rows, got {length}"
+            f"rows, got {length}: set calibration.adaptive.v0_rows to {(length - 1) // 2} or less"
         )
     v_now = causal_velocity(past, rows, dt)
     v_before = causal_velocity(past[:, :-rows], rows, dt)
