@@ -318,6 +318,11 @@ def test_adaptive_answers_scale_the_base_sets_by_lambda_times_difficulty(
     for a, b in zip(got, single, strict=True):  # the frame path equals the one-at-a-time one
         assert a.to_dict(with_sets=False) == b.to_dict(with_sets=False)
         assert_same_sets(a, b)
+    # an adaptive method alone selects as its base does (labeling reads the oracle's labels)
+    plain = predictor.predict_frame(frame, methods="labeling", level=0.9)
+    alone = predictor.predict_frame(frame, methods="labeling_adaptive", level=0.9)
+    assert [(a.status, a.k) for a in alone] == [(a.status, a.k) for a in plain]
+    assert "ok" in {a.status for a in plain}
     # d_k(x) of each window, from the model on its features (positions and live context)
     for p, (who, rows) in enumerate(frame.groupby("pedestrian", sort=False)):
         answers = {a.method: a for a in got[4 * p : 4 * p + 4]}

@@ -460,14 +460,14 @@ def predict_windows(
     decided by the one-at-a-time chain (it falls back as ``predict`` does)."""
     lambdas, calibration = predictor._lambdas(names, level)
     where = [predictor._intersection(o) for o in batch]
-    infos = predictor._infos(batch, where, labelled=LABELING in names)
     bases = [predictor.base_method(name) for name in names]
+    infos = predictor._infos(batch, where, labelled=LABELING in bases)
     ctx = _with_batched_index(predictor._with_queries(infos, bases), infos, bases)
     steps, options = predictor.steps, ctx.options
     deferred = _DeferredCore(history_cache(predictor), steps, options)
     outcomes: dict[tuple[int, str], Outcome] = {}
     waiting = []
-    for name in dict.fromkeys(predictor.base_method(n) for n in names):  # each computed once
+    for name in dict.fromkeys(bases):  # each base method computed once
         if name in BOX_METHODS:  # no history: answered by the predictor's own sets below
             continue
         select, core = predictor.table[name].select, deferred.core(_cached(ctx, name))

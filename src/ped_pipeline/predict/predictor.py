@@ -358,8 +358,9 @@ class Predictor:
         names = self._methods(methods)
         lambdas, calibration = self._lambdas(names, level)
         where = [self._intersection(o) for o in batch]
-        infos = self._infos(batch, where, labelled=LABELING in names)
-        ctx = self._with_queries(infos, [self.base_method(name) for name in names])
+        bases = [self.base_method(name) for name in names]
+        infos = self._infos(batch, where, labelled=LABELING in bases)
+        ctx = self._with_queries(infos, bases)
         difficulty = self._difficulties(infos, names)
         return [
             self._answer(
