@@ -4,8 +4,15 @@ import json
 
 import numpy as np
 
-from ped_pipeline.predict.result import MethodPrediction, StepSet, answers_as_dicts
+from ped_pipeline.predict.result import (
+    MethodPrediction,
+    StepSet,
+    StepSets,
+    answers_as_dicts,
+    step_sets,
+)
 from ped_pipeline.reachability import Zonotope
+from ped_pipeline.reachability.data_driven import prepare_history, reachable_sets_batch
 
 
 def answer(pedestrian: str, sets: list[Zonotope]) -> MethodPrediction:
@@ -52,3 +59,43 @@ def test_full_and_compact_answers_carry_each_set_exactly() -> None:
     # one answer alone (MethodPrediction.to_dict) is the batch's entry
     assert answers[0].to_dict() == answers_as_dicts(answers)[0]
     assert answers[0].to_dict(vertices=False) == compact[0]
+
+
+def test_sets_kept_as_arrays_answer_as_the_scaled_zonotopes() -> None:
+    """An answer's sets read from a reachability result's arrays (``step_sets`` of the result)
+    equal R_k scaled by λ_k one by one (``step_sets`` of its zonotopes), read singly, sliced and
+    through the JSON answer, λ = ∞ included."""
+    rng = np.random.default_rng(3)
+    v = 1.2 + rng.normal(scale=0.1, size=(6, 50, 2))  # chunks of noisy walks, x, y, vx, vy
+    history = np.concatenate([np.cumsum(0.1 * v, axis=1), v], axis=2)
+    results = reachable_sets_batch(
+        [prepare_history(history, 12)] * 2, np.array([[1.0, 2.0], [-3.0, 0.5]]), 12
+    )
+    lam = np.linspace(1.0, 2.0, 12)
+    lam[-1] = np.inf
+    for result in results:
+        kept = step_sets(result, lam, 10, 0.1)
+        one_by_one = step_sets(result.sets, lam, 10, 0.1)
+        assert isinstance(kept, StepSets) and len(kept) == len(one_by_one) == 10
+        assert kept[-1].step == 10 and [s.step for s in kept[2:4]] == [3, 4]
+        for a, b in zip(kept, one_by_one, strict=True):
+            assert (a.step, a.t) == (b.step, b.t)
+            np.testing.assert_array_equal(a.zonotope.center, b.zonotope.center)
+            np.testing.assert_array_equal(a.zonotope.generators, b.zonotope.generators)
+            # λ_k scales each generator of the unscaled R_k
+            raw = result.sets[a.step]
+            np.testing.assert_allclose(a.zonotope.generators, lam[a.step - 1] * raw.generators)
+    as_arrays = [answer_with("a", step_sets(r, lam, 12, 0.1)) for r in results]
+    as_sets = [answer_with("a", step_sets(r.sets, lam, 12, 0.1)) for r in results]
+    for vertices in (True, False):
+        got = json.dumps(answers_as_dicts(as_arrays, vertices))
+        assert got == json.dumps(answers_as_dicts(as_sets, vertices))
+    assert not np.isfinite(answers_as_dicts(as_arrays)[0]["sets"][-1]["area"])
+
+
+def answer_with(pedestrian: str, sets) -> MethodPrediction:
+    return MethodPrediction(
+        pedestrian=pedestrian, intersection="X", method="raw_clusters", status="ok",
+        fallback_reason=None, clusters=(0,), distance=0.5, k=6, T=294, level=0.95,
+        calibration="calibrated to 0.95", fold="all", sets=sets,
+    )  # fmt: skip

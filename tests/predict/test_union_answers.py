@@ -10,8 +10,13 @@ import shapely
 from shapely.geometry import shape
 
 from ped_pipeline.predict.geojson import sets_geojson
-from ped_pipeline.predict.predictor import _scaled
-from ped_pipeline.predict.result import SCHEMA_VERSION, MethodPrediction, StepSet, answers_as_dicts
+from ped_pipeline.predict.result import (
+    SCHEMA_VERSION,
+    MethodPrediction,
+    StepSet,
+    answers_as_dicts,
+    scaled,
+)
 from ped_pipeline.reachability import Zonotope
 from ped_pipeline.selection.unions import SetUnion
 
@@ -67,6 +72,6 @@ def test_geojson_writes_multipolygons_for_union_methods_only():
 
 def test_a_calibrated_union_scales_each_part_about_its_own_centre():
     lam = np.array([2.0])
-    scaled = _scaled(SetUnion((A, B)), lam, 1)
-    assert [z.center.tolist() for z in scaled.parts] == [[1.0, 1.0], [2.0, 1.0]]
-    assert scaled.area() == pytest.approx(5 * 4)  # [-1, 3]² ∪ [0, 4] × [-1, 3]
+    grown = scaled(SetUnion((A, B)), lam, 1)
+    assert [z.center.tolist() for z in grown.parts] == [[1.0, 1.0], [2.0, 1.0]]
+    assert grown.area() == pytest.approx(5 * 4)  # [-1, 3]² ∪ [0, 4] × [-1, 3]

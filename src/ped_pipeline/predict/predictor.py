@@ -33,7 +33,7 @@ from ped_pipeline.evaluation.calibration import PREDICTOR_FOLDS, CalibrationSett
 from ped_pipeline.evaluation.context_coverage import GROUP, GROUP_SEPARATOR
 from ped_pipeline.evaluation.settings import EvaluationSettings
 from ped_pipeline.forecast import Forecast
-from ped_pipeline.reachability import Zonotope
+from ped_pipeline.reachability import ReachabilityResult, Zonotope
 from ped_pipeline.selection.clusters import (
     SPACE_OF,
     TRANSFORMER,
@@ -65,7 +65,7 @@ from ped_pipeline.trajectories.context import UNKNOWN, ContextMap, ContextSettin
 
 from .bundle import PredictorBundle, read_bundle
 from .observed import Observed, PredictInputError, QuerySettings, as_observed
-from .result import NO_CALIBRATION_TABLE, UNCALIBRATED, MethodPrediction, StepSet
+from .result import NO_CALIBRATION_TABLE, UNCALIBRATED, MethodPrediction, step_sets
 from .settings import PredictSettings
 
 logger = logging.getLogger(__name__)
@@ -391,6 +391,8 @@ class Predictor:
         labelled with the calibration and the place."""
         base = self.base_method(name)
         outcome, sets = self._deliver(info, base, ctx)
+        if isinstance(outcome.result, ReachabilityResult):  # its arrays, not its zonotopes
+            sets = outcome.result
         return self._answer_of(
             obs,
             info,
@@ -422,7 +424,7 @@ class Predictor:
         info: InstanceInfo,
         name: str,
         outcome: Outcome,
-        sets: Sequence[Zonotope | SetUnion],
+        sets: ReachabilityResult | Sequence[Zonotope | SetUnion],
         assignment: tuple[tuple[int, ...], float | None],
         lambdas: Mapping[str, np.ndarray],
         calibration: Calibration,
@@ -452,10 +454,7 @@ class Predictor:
             T=0 if outcome.result is None else int(outcome.result.T),
             level=calibration.level,
             calibration=calibration.label,
-            sets=tuple(
-                StepSet(k, k * self.context.options.dt, _scaled(z, scale, k))
-                for k, z in enumerate(sets[1 : self.steps + 1], start=1)
-            ),
+            sets=step_sets(sets, scale, self.steps, self.context.options.dt),
             fold=calibration.fold,
             new_intersection=not self.has_history(info.intersection),
             frame_flag=frame_flag,
@@ -772,18 +771,6 @@ def _level_value(level: Any) -> float:
             f'level={level!r} must be a number in (0, 1), e.g. 0.99, or "none" for raw sets'
         )
     return value
-
-
-def _scaled(
-    zonotope: Zonotope | SetUnion, lambdas: np.ndarray | None, k: int
-) -> Zonotope | SetUnion:
-    """R_k scaled by λ_k about its centre, a union's parts each about its own (∞: the whole
-    plane, reported as such by the caller)."""
-    if lambdas is None:
-        return zonotope
-    if isinstance(zonotope, SetUnion):
-        return zonotope.scaled(lambdas[k - 1])
-    return Zonotope._trusted(zonotope.center, lambdas[k - 1] * zonotope.generators)
 
 
 def _transformer_space(method: Any) -> MethodState | None:

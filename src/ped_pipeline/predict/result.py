@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ped_pipeline.reachability import Zonotope
+from ped_pipeline.reachability import ReachabilityResult, Zonotope
 from ped_pipeline.reachability.zonotope import (
     area_2d,
     sorted_directions_batch,
@@ -60,6 +60,79 @@ class StepSet:
         return self.zonotope.area()
 
 
+class StepSets(Sequence[StepSet]):
+    """R_1 … R_S of an answer kept as arrays: a reachability result's centres (S, 2) and
+    generators (S, 2, q) (zero columns past ``counts``), each R_k scaled by λ_k about its centre
+    (``scale`` (S,); None: raw). A :class:`StepSet` is built when read; the JSON answer of many
+    answers reads the arrays (:func:`answers_as_dicts`)."""
+
+    __slots__ = ("centers", "counts", "dt", "generators", "scale")
+
+    def __init__(
+        self,
+        centers: np.ndarray,
+        generators: np.ndarray,
+        counts: np.ndarray,
+        scale: np.ndarray | None,
+        dt: float,
+    ) -> None:
+        self.centers, self.generators, self.counts = centers, generators, counts
+        self.scale, self.dt = scale, dt
+
+    def __len__(self) -> int:
+        return len(self.centers)
+
+    def __getitem__(self, index):  # noqa: ANN001, ANN204 (an int or a slice, as a tuple's)
+        if isinstance(index, slice):
+            return tuple(self[i] for i in range(*index.indices(len(self))))
+        k = range(len(self))[index]  # negative indices; IndexError past the end
+        g = self.generators[k, :, : self.counts[k]]
+        if self.scale is not None:
+            g = self.scale[k] * g
+        return StepSet(k + 1, (k + 1) * self.dt, Zonotope._trusted(self.centers[k], g))
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Centres (S, 2), the scaled generators (S, 2, q) (zero past each count) and counts."""
+        g = self.generators
+        if self.scale is not None:
+            real = np.arange(g.shape[2])[None, :] < self.counts[:, None]
+            g = np.where(real[:, None, :], self.scale[:, None, None] * g, 0.0)
+        return self.centers, g, self.counts
+
+
+def step_sets(
+    sets: ReachabilityResult | Sequence[Zonotope | SetUnion],
+    scale: np.ndarray | None,
+    steps: int,
+    dt: float,
+) -> Sequence[StepSet]:
+    """R_1 … R_steps of an answer, R_k scaled by λ_k = ``scale[k − 1]`` (None: raw): of a
+    reachability result as :class:`StepSets`, of sets R_0 … R_S (a union's, the physics box's)
+    as StepSet objects one by one."""
+    if isinstance(sets, ReachabilityResult):
+        return StepSets(
+            sets.centers[1 : steps + 1],
+            sets.generators[:steps],
+            sets.counts[:steps],
+            None if scale is None else np.asarray(scale, dtype=np.float64)[:steps],
+            dt,
+        )
+    return tuple(
+        StepSet(k, k * dt, scaled(z, scale, k)) for k, z in enumerate(sets[1 : steps + 1], start=1)
+    )
+
+
+def scaled(
+    zonotope: Zonotope | SetUnion, lambdas: np.ndarray | None, k: int
+) -> Zonotope | SetUnion:
+    """R_k scaled by λ_k about its centre, a union's parts each about its own."""
+    if lambdas is None:
+        return zonotope
+    if isinstance(zonotope, SetUnion):
+        return zonotope.scaled(lambdas[k - 1])
+    return Zonotope._trusted(zonotope.center, lambdas[k - 1] * zonotope.generators)
+
+
 @dataclass(frozen=True)
 class MethodPrediction:
     """One method's answer for one pedestrian.
@@ -106,7 +179,7 @@ class MethodPrediction:
     T: int
     level: float | None
     calibration: str
-    sets: tuple[StepSet, ...]
+    sets: Sequence[StepSet]
     fold: str | None = None
     new_intersection: bool = False
     frame_flag: str | None = None
@@ -157,25 +230,27 @@ def answers_as_dicts(
     ones summed: the same zonotope in a few columns, the vertices follow from them). A union
     method's set: ``step``, ``t``, the union's exact ``area`` and ``parts``, each part as a set
     above (``center``, ``generators``, ``vertices``, ``area``)."""
-    zonotopes = [z for a in answers for s in a.sets for z in s.parts]
-    centers, generators = stack_2d(zonotopes)
+    centers, generators, counts = _stacked_sets(answers)
     areas = area_2d(generators).tolist()
-    outlines = vertices_2d(centers, generators) if vertices and zonotopes else None
+    outlines = vertices_2d(centers, generators) if vertices and len(centers) else None
     if not vertices:  # the set's distinct directions: parallel generators summed, zeros left out
-        merged, counts = sorted_directions_batch(generators)
-        directions = [merged[i, :, :n].tolist() for i, n in enumerate(counts.tolist())]
+        merged, kept = sorted_directions_batch(generators)
+        directions = [merged[i, :, :n].tolist() for i, n in enumerate(kept.tolist())]
+    center_lists, counts = centers.tolist(), counts.tolist()
     unions = [s.parts for a in answers if a.union for s in a.sets]
     union_area = iter(union_areas(unions).tolist() if unions else [])
     out, at = [], 0
     for answer in answers:
         entry = answer.to_dict(with_sets=False)
         sets = []
-        for s in answer.sets:
+        for step, t, n_parts in _layout(answer):
             parts = []
-            for z in s.parts:
+            for _ in range(n_parts):
                 part = {
-                    "center": z.center.tolist(),
-                    "generators": z.generators.tolist() if vertices else directions[at],
+                    "center": center_lists[at],
+                    "generators": generators[at, :, : counts[at]].tolist()
+                    if vertices
+                    else directions[at],
                 }
                 if outlines is not None:
                     part["vertices"] = outlines[at].tolist()
@@ -183,9 +258,41 @@ def answers_as_dicts(
                 parts.append(part)
                 at += 1
             if answer.union:
-                sets.append({"step": s.step, "t": s.t, "area": next(union_area), "parts": parts})
+                sets.append({"step": step, "t": t, "area": next(union_area), "parts": parts})
             else:
-                sets.append({"step": s.step, "t": s.t, **parts[0]})
+                sets.append({"step": step, "t": t, **parts[0]})
         entry["sets"] = sets
         out.append(entry)
     return out
+
+
+def _layout(answer: MethodPrediction) -> list[tuple[int, float, int]]:
+    """Step, t and number of convex parts of each set of an answer (without building the sets
+    of :class:`StepSets`)."""
+    if isinstance(answer.sets, StepSets):
+        return [(k, k * answer.sets.dt, 1) for k in range(1, len(answer.sets) + 1)]
+    return [(s.step, s.t, len(s.parts)) for s in answer.sets]
+
+
+def _stacked_sets(answers: Sequence[MethodPrediction]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The centres (N, 2), generators (N, 2, q) (zero columns as padding) and generator counts
+    (N,) of every convex part of every set of ``answers``, in order: arrays kept as arrays
+    (:class:`StepSets`), other sets stacked."""
+    blocks = []
+    for answer in answers:
+        if isinstance(answer.sets, StepSets):
+            blocks.append(answer.sets.arrays())
+        else:
+            parts = [z for s in answer.sets for z in s.parts]
+            c, g = stack_2d(parts) if parts else (np.zeros((0, 2)), np.zeros((0, 2, 0)))
+            blocks.append((c, g, np.array([z.n_generators for z in parts], dtype=np.int64)))
+    if not blocks:
+        return np.zeros((0, 2)), np.zeros((0, 2, 0)), np.zeros(0, dtype=np.int64)
+    width = max(g.shape[2] for _, g, _ in blocks)
+    generators = np.zeros((sum(len(c) for c, _, _ in blocks), 2, width))
+    at = 0
+    for _, g, _ in blocks:  # one copy per answer
+        generators[at : at + len(g), :, : g.shape[2]] = g
+        at += len(g)
+    centers = np.concatenate([c for c, _, _ in blocks])
+    return centers, generators, np.concatenate([n for _, _, n in blocks])

@@ -24,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -39,7 +40,6 @@ from .zonotope import (
     gauge_2d,
     reduce_girard,
     reduce_girard_batch,
-    stack_2d,
 )
 
 FloatArray = NDArray[np.float64]
@@ -493,11 +493,44 @@ class _BatchModels:
             )
         # h_{Z_P}([0; e_a]) = Σ_i |p_i,2+a|: the input term of an axis-aligned (box) U_k.
         self.u_axes = np.abs((pt if self.zp is None else self.zp)[:, 2:]).sum(axis=2)[self.owner]
+        self.buckets: list[_BatchModels] = [self]
 
-    def centre_terms(self, z: FloatArray, buffer_floats: int = 1 << 17) -> FloatArray:
-        """h_{Z_P}(z_bk) for each pedestrian's centres z (B, S, 4): (B, S), as
-        :meth:`DataDrivenModel.centre_terms`: the columns in blocks through one reused buffer of
-        about ``buffer_floats`` (1 MiB; at least 128 columns, at most 1,024)."""
+    @classmethod
+    def joined(cls, buckets: list[_BatchModels]) -> _BatchModels:
+        """The models of several buckets as one batch, their pedestrians in bucket order, for one
+        recursion over all (its ~25 NumPy calls a step are paid once, not per bucket); the
+        centre terms stay per bucket, each over its own T (no padding to the largest)."""
+        if len(buckets) == 1:
+            return buckets[0]
+        out = object.__new__(cls)
+        first = np.cumsum([0] + [len(b.Pt) for b in buckets[:-1]])  # each bucket's model 0
+        out.owner = np.concatenate([b.owner + f for b, f in zip(buckets, first, strict=True)])
+        for name in ("C", "w_generators", "share", "T", "u_axes"):
+            setattr(out, name, np.concatenate([getattr(b, name) for b in buckets]))
+        out.w_center, out.Pt, out.buckets = buckets[0].w_center, None, buckets
+        out.zp = out.supports = None
+        if buckets[0].zp is not None:
+            width = max(b.zp.shape[2] for b in buckets)
+            out.zp = np.concatenate(
+                [np.pad(b.zp, ((0, 0), (0, 0), (0, width - b.zp.shape[2]))) for b in buckets]
+            )
+        else:
+            out.supports = SortedSupports2D.concatenate([b.supports for b in buckets])
+        return out
+
+    def centre_terms(self, z: FloatArray) -> FloatArray:
+        """h_{Z_P}(z_bk) for each pedestrian's centres z (B, S, 4): (B, S), bucket by bucket."""
+        if len(self.buckets) == 1:
+            return self._centre_terms(z)
+        ends = np.cumsum([len(b.owner) for b in self.buckets])[:-1]
+        return np.concatenate(
+            [b._centre_terms(part) for b, part in zip(self.buckets, np.split(z, ends), strict=True)]
+        )
+
+    def _centre_terms(self, z: FloatArray, buffer_floats: int = 1 << 17) -> FloatArray:
+        """:meth:`centre_terms` of one bucket, as :meth:`DataDrivenModel.centre_terms`: the
+        columns in blocks through one reused buffer of about ``buffer_floats`` (1 MiB; at least
+        128 columns, at most 1,024)."""
         zp = self.Pt if self.zp is None else self.zp
         block = min(1024, max(128, buffer_floats // (z.shape[0] * z.shape[1])))
         shared = len(zp) != len(z) or (self.owner != np.arange(len(z))).any()
@@ -525,8 +558,14 @@ class _BatchModels:
 class ReachabilityResult:
     """Reachable sets R₀ … R_steps and the diagnostics of the data-driven model.
 
+    The sets are kept as arrays (a batch's pedestrians share them); :attr:`sets` gives them as
+    zonotopes, built when first read.
+
     Attributes:
-        sets: [R₀ = X₀, R₁, …, R_steps], 2-D zonotopes (R_k is the set k·dt after p₀).
+        centers: (steps + 1, 2), the centre of R_0 = X₀ (at p₀) … R_steps.
+        generators: (steps, 2, q), the generators of R_1 … R_steps, zero columns past counts.
+        counts: (steps,), each R_k's number of generators.
+        x0_generators: R_0's generators (X₀ about p₀).
         T: number of data columns (transitions) used.
         W: the noise zonotope.
         residual_share: share of the residuals x_{k+1} − C[x_k; u_k] that lie in W.
@@ -538,7 +577,10 @@ class ReachabilityResult:
         finite: every set's centre and generators are finite (the fallback chain's test).
     """
 
-    sets: list[Zonotope]
+    centers: FloatArray
+    generators: FloatArray
+    counts: NDArray[np.int64]
+    x0_generators: FloatArray
     T: int
     W: Zonotope
     residual_share: float
@@ -548,6 +590,14 @@ class ReachabilityResult:
     input_half_widths: FloatArray
     options: ReachabilityOptions
     finite: bool = True
+
+    @cached_property
+    def sets(self) -> list[Zonotope]:
+        """[R₀ = X₀, R₁, …, R_steps], 2-D zonotopes (R_k is the set k·dt after p₀)."""
+        rest = zip(self.centers[1:], self.generators, self.counts.tolist(), strict=True)
+        return [Zonotope(self.centers[0], self.x0_generators)] + [
+            Zonotope._trusted(c, g[:, :n]) for c, g, n in rest
+        ]
 
     @property
     def input_sets(self) -> list[Zonotope]:
@@ -559,7 +609,8 @@ class ReachabilityResult:
 
     def areas(self) -> FloatArray:
         """Exact area of every R_k, m²."""
-        return np.array([r.area() for r in self.sets])
+        x0 = Zonotope(self.centers[0], self.x0_generators).area()
+        return np.concatenate([[x0], area_2d(self.generators)])
 
     def gauges(self, truth: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Gauge and exact area of R_1 … R_S against the truth (S, 2), k = 1 … S steps after p₀
@@ -571,8 +622,8 @@ class ReachabilityResult:
             raise ValueError(
                 f"truth must have shape (S, 2) with S ≤ {len(self.sets) - 1}, got {x.shape}"
             )
-        centers, generators = stack_2d(self.sets[1 : len(x) + 1])
-        return gauge_2d(centers, generators, x), area_2d(generators)
+        generators = self.generators[: len(x)]
+        return gauge_2d(self.centers[1 : len(x) + 1], generators, x), area_2d(generators)
 
 
 def _propagate(
@@ -693,11 +744,15 @@ def reachable_sets_batch(
     for h in histories:
         if h.options != opts or len(h.u_center) != steps:
             raise ValueError("a history was prepared with other options or steps")
+    buckets = _buckets(np.array([h.T for h in histories]))  # few: similar T together
+    models = _BatchModels.joined(
+        [_BatchModels([histories[i] for i in bucket], p[bucket], opts) for bucket in buckets]
+    )
+    order = np.concatenate(buckets)
     results: list[ReachabilityResult | None] = [None] * len(p)
-    for bucket in _buckets(np.array([h.T for h in histories])):  # few: similar T together
-        part = _batch([histories[i] for i in bucket], p[bucket], opts)
-        for i, result in zip(bucket, part, strict=True):
-            results[i] = result
+    found = _batch(models, [histories[i] for i in order], p[order], opts)
+    for i, result in zip(order, found, strict=True):
+        results[i] = result
     return results
 
 
@@ -722,25 +777,31 @@ def _buckets(t: NDArray[np.int64]) -> list[NDArray[np.int64]]:
 
 
 def _batch(
-    histories: list[PreparedHistory], p: FloatArray, opts: ReachabilityOptions
+    models: _BatchModels, histories: list[PreparedHistory], p: FloatArray, opts: ReachabilityOptions
 ) -> list[ReachabilityResult]:
-    """:func:`reachable_sets_batch` of one bucket."""
-    models = _BatchModels(histories, p, opts)
+    """:func:`reachable_sets_batch` of pedestrians with their models, in the models' order."""
     u_center = np.stack([h.u_center for h in histories])
     u_half = np.stack([h.u_half for h in histories])
     x0 = np.array(opts.x0_generators).reshape(2, -1)
     centers, generators, s = _propagate(models, p, x0, u_center, u_half, order=opts.order)
-    finite = np.isfinite(centers).all(axis=(1, 2))
-    for g, _ in generators:
-        finite &= np.isfinite(g).all(axis=(1, 2))
+    # every pedestrian's R_1 … R_S in one array, padded to the widest step (zero columns)
+    n, steps = len(p), len(generators)
+    padded = np.zeros((n, steps, 2, max((g.shape[2] for g, _ in generators), default=0)))
+    counts = np.zeros((n, steps), dtype=np.int64)
+    for k, (g, c) in enumerate(generators):  # over the steps
+        padded[:, k, :, : g.shape[2]] = g
+        counts[:, k] = c
+    finite = np.isfinite(centers).all(axis=(1, 2)) & np.isfinite(padded).all(axis=(1, 2, 3))
+    for array in (centers, padded, counts):
+        array.flags.writeable = False
     results = []
-    for b in range(len(p)):  # the answer: one result object per pedestrian
-        sets = [Zonotope(p[b], x0)]
-        for k, (g, counts) in enumerate(generators, start=1):
-            sets.append(Zonotope._trusted(centers[b, k], g[b, :, : counts[b]]))
+    for b in range(n):  # the answer: one result object per pedestrian
         results.append(
             ReachabilityResult(
-                sets=sets,
+                centers=centers[b],
+                generators=padded[b],
+                counts=counts[b],
+                x0_generators=x0,
                 T=int(models.T[b]),
                 W=Zonotope(models.w_center, models.w_generators[b]),
                 residual_share=float(models.share[b]),

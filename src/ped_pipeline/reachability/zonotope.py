@@ -599,7 +599,15 @@ class SortedSupports2D:
     :class:`SortedSupport2D`) or from the generators (M, 2, q).
     """
 
-    __slots__ = ("_flat_keys", "_flat_p2x", "_flat_p2y", "_offset", "_owner", "_width")
+    __slots__ = (
+        "_flat_keys",
+        "_flat_p2x",
+        "_flat_p2y",
+        "_keys",
+        "_offset",
+        "_owner",
+        "_p2",
+    )
 
     def __init__(self, generators: FloatArray, counts: ArrayLike) -> None:
         width = generators.shape[-1]
@@ -610,27 +618,45 @@ class SortedSupports2D:
     @classmethod
     def from_sorted(cls, supports: list[SortedSupport2D]) -> SortedSupports2D:
         """The supports of :class:`SortedSupport2D` objects (their sorted keys and prefix sums)."""
-        width = max(len(s._keys) for s in supports)
-        keys = np.full((len(supports), width), _PAD_KEY)
-        p2 = np.zeros((len(supports), 2, width + 1))
-        for i, support in enumerate(supports):  # one copy per distinct history (cached)
-            keys[i, : len(support._keys)] = support._keys
-            p2[i, :, : support._p2.shape[1]] = support._p2
+        return cls._stacked([s._keys[None] for s in supports], [s._p2[None] for s in supports])
+
+    @classmethod
+    def concatenate(cls, parts: list[SortedSupports2D]) -> SortedSupports2D:
+        """The zonotopes of several objects in one, in order (row r of the second part is row
+        r + M₁ of the result)."""
+        return cls._stacked([p._keys for p in parts], [p._p2 for p in parts])
+
+    @classmethod
+    def _stacked(cls, keys: list[FloatArray], p2: list[FloatArray]) -> SortedSupports2D:
+        """Sorted keys (M_i, w_i) and prefix sums (M_i, 2, w_i + 1) end to end, padded to the
+        widest (keys above all others; the prefix sums past w_i are never read)."""
+        width = max(k.shape[1] for k in keys)
+        all_keys = np.full((sum(len(k) for k in keys), width), _PAD_KEY)
+        all_p2 = np.zeros((len(all_keys), 2, width + 1))
+        row = 0
+        for k, p in zip(keys, p2, strict=True):  # one copy per part
+            all_keys[row : row + len(k), : k.shape[1]] = k
+            all_p2[row : row + len(k), :, : p.shape[2]] = p
+            row += len(k)
         out = object.__new__(cls)
-        out._set(keys, p2)
+        out._set(all_keys, all_p2)
         return out
 
     def _set(self, keys: FloatArray, p2: FloatArray) -> None:
-        rows = np.arange(len(keys))[:, None]
-        self._flat_keys = (keys + _ROW_OFFSET * rows).ravel()
-        self._width = keys.shape[1]
-        self._flat_p2x = p2[:, 0].ravel()
-        self._flat_p2y = p2[:, 1].ravel()
-        self._owner = self._offset = None
+        self._keys, self._p2 = keys, p2  # sorted keys (M, width), 2·S_j − S (M, 2, width + 1)
+        self._flat_keys = self._owner = self._offset = None  # flattened at the first query
+
+    def _flatten(self) -> None:
+        rows = np.arange(len(self._keys))[:, None]
+        self._flat_keys = (self._keys + _ROW_OFFSET * rows).ravel()
+        self._flat_p2x = self._p2[:, 0].ravel()
+        self._flat_p2y = self._p2[:, 1].ravel()
 
     def totals(self, directions: FloatArray, owner: NDArray[np.int64]) -> FloatArray:
         """Σ_j h_{owner[b]}(d_bj) over the columns of ``directions`` (B, 2, m), each row b with
         the zonotope ``owner[b]`` (B,): (B,). Zero columns add 0."""
+        if self._flat_keys is None:
+            self._flatten()
         offset, shift = self._offsets(owner)
         dx, dy = directions[:, 0], directions[:, 1]
         at = self._flat_keys.searchsorted(_direction_keys(dx, dy) + offset)
