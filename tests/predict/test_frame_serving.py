@@ -3,6 +3,7 @@ beside today's request format, on a real small run of the SinD sample (``sind_ru
 
 from __future__ import annotations
 
+import gc
 import json
 import urllib.error
 import urllib.request
@@ -11,6 +12,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from ped_pipeline.datasets.predictor import PredictorDataset
+from ped_pipeline.predict import Predictor
 from ped_pipeline.reachability import Zonotope
 
 # a kedro run and mlflow models serve: the sind_run fixture and its server (conftest.py), shared
@@ -82,3 +85,17 @@ def test_a_frame_is_one_request_and_todays_requests_keep_working(
 
     status, text = _post(url, frame.drop(columns="t").assign(frame=True))
     assert status == 400 and "missing columns t" in text
+
+
+def test_loading_the_served_predictor_freezes_the_heap_it_leaves(sind_run) -> None:
+    """The catalog's load (what the served model does once) leaves the process's heap frozen,
+    so a full collection walks only the objects made after it (a frame's answers)."""
+    gc.unfreeze()
+    try:
+        predictor = PredictorDataset(str(sind_run.folder)).load()
+        assert isinstance(predictor, Predictor)
+        frozen = gc.get_freeze_count()
+        assert frozen > 10_000  # the predictor, torch, pandas …: all of the heap at load
+        assert len(gc.get_objects()) < frozen  # what the collector still walks: what came after
+    finally:
+        gc.unfreeze()

@@ -14,6 +14,7 @@ Catalog::
 
 from __future__ import annotations
 
+import gc
 from pathlib import Path, PurePosixPath
 from typing import Any
 
@@ -30,9 +31,16 @@ class PredictorDataset(AbstractDataset[PredictorBundle, Any]):
         self.metadata = metadata
 
     def load(self) -> Any:
+        """The predictor, with the process's heap frozen after it (``gc.freeze``): a served
+        model loads once and answers many requests, and a full collection that walks the loaded
+        heap (~600k objects: the predictor, torch, pandas, MLflow) stalls a request ~0.5 s;
+        frozen, it walks only what requests create (~2 ms; docs/predict.md, "Serving")."""
         from ped_pipeline.predict.predictor import Predictor
 
-        return Predictor.from_folder(Path(str(self._filepath)))
+        predictor = Predictor.from_folder(Path(str(self._filepath)))
+        gc.collect()  # garbage of the load is freed, not frozen
+        gc.freeze()
+        return predictor
 
     def save(self, data: PredictorBundle) -> None:
         write_bundle(data, Path(str(self._filepath)))
