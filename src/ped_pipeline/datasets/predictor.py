@@ -14,7 +14,6 @@ Catalog::
 
 from __future__ import annotations
 
-import gc
 from pathlib import Path, PurePosixPath
 from typing import Any
 
@@ -31,15 +30,13 @@ class PredictorDataset(AbstractDataset[PredictorBundle, Any]):
         self.metadata = metadata
 
     def load(self) -> Any:
-        """The predictor, with the process's heap frozen after it (``gc.freeze``): a served
-        model loads once and answers many requests, and a full collection that walks the loaded
-        heap (~600k objects: the predictor, torch, pandas, MLflow) stalls a request ~0.5 s;
-        frozen, it walks only what requests create (~2 ms; docs/predict.md, "Serving")."""
+        """The predictor, its process then settled for many requests (a served model loads
+        once: :func:`~ped_pipeline.predict.process.settle_for_serving`)."""
         from ped_pipeline.predict.predictor import Predictor
+        from ped_pipeline.predict.process import settle_for_serving
 
         predictor = Predictor.from_folder(Path(str(self._filepath)))
-        gc.collect()  # garbage of the load is freed, not frozen
-        gc.freeze()
+        settle_for_serving()
         return predictor
 
     def save(self, data: PredictorBundle) -> None:

@@ -18,6 +18,7 @@ import click
 from ped_pipeline.errors import UserError
 
 from .observed import PredictInputError, read_track_file
+from .process import settle_for_serving
 
 
 @contextmanager
@@ -275,6 +276,7 @@ def replay_command(  # noqa: PLR0913, PLR0917 (one argument per option)
 
         logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(message)s")
         predictor = load_predictor(model)
+        settle_for_serving()  # many frames timed one after the other
         recording = read_recording(
             tracks, raw_format=raw_format, frame_rate=frame_rate, settings=predictor.ingest
         )
