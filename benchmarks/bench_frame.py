@@ -2,7 +2,7 @@
 HTTP, and a bounded load test of the served model (JSON out; docs/benchmarks.md).
 
     python benchmarks/bench_frame.py [--repeats 200] [--http-repeats 200] [--load-seconds 60]
-                                     [--out benchmarks/results/bench_frame.json]
+                                     [--plain-process] [--out benchmarks/results/bench_frame.json]
 
 Builds its own small model as ``bench_predict.py`` does (a fresh project copy, ``kedro run
 --env=sind`` on the SinD sample, 2 epochs, a throw-away sqlite MLflow store). The sample never has
@@ -15,7 +15,9 @@ one core (torch and BLAS threads 1):
   ``--repeats`` frames each, with the run's default method (its ``default_method.json``) and
   ``transformer_clusters`` (one method per
   pedestrian), with the run's history and with the history replicated (``bench_predict``'s
-  ``replicated``: mean T ≈ ``--target-columns``); wall clock and the process's CPU time;
+  ``replicated``: mean T ≈ ``--target-columns``); wall clock and the process's CPU time; the
+  process settled after the load as the served model's is (``settle_for_serving``: heap
+  frozen, freed memory kept; ``--plain-process``: not);
 * over HTTP: ``mlflow models serve`` (1 worker) on loopback, a frame of 32 as one request
   (``frame: true``), ``--http-repeats`` requests with the full answer and as many with
   ``answer: compact`` (the sets without their vertices);
@@ -162,6 +164,11 @@ def main() -> None:
     parser.add_argument("--load-seconds", type=float, default=60.0)
     parser.add_argument("--target-columns", type=int, default=15000)
     parser.add_argument(
+        "--plain-process",
+        action="store_true",
+        help="time in-process frames without settle_for_serving (the served model settles)",
+    )
+    parser.add_argument(
         "--out", type=Path, default=ROOT / "benchmarks" / "results" / "bench_frame.json"
     )
     on_one_core_in_temp_folder(run, parser.parse_args(), "bench_frame_")
@@ -197,6 +204,10 @@ def run(args: argparse.Namespace, work: Path) -> None:
     copies = max(1, round(args.target_columns / mean_t)) if mean_t else 1
     result["history_copies"] = copies
     histories = {"default": predictor, "replicated": replicated(predictor, copies)}
+    if not args.plain_process:  # as the served model and the replay do after their load
+        from ped_pipeline.predict.process import settle_for_serving
+
+        result["settled_for_serving"] = settle_for_serving()
     for label, model in histories.items():
         used = [a for f in sample for a in model.predict_frame(f, methods=[methods[-1]])]
         result[f"{label}_history_mean_T"] = round(float(np.mean([a.T for a in used])), 1)
