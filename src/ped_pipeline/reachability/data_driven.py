@@ -40,6 +40,7 @@ from .zonotope import (
     gauge_2d,
     reduce_girard,
     reduce_girard_batch,
+    sorted_supports,
 )
 
 FloatArray = NDArray[np.float64]
@@ -459,7 +460,11 @@ class _BatchModels:
             for i, m in enumerate(fitted):  # one copy per distinct history
                 pt[i, :, : m.T] = m.Pt
             zp = [m.zp_reduced for m in fitted]
-            supports = None if opts.zp_reduction else [m._support_x for m in fitted]
+            sorted_blocks = (
+                None
+                if opts.zp_reduction
+                else [(m._support_x._keys[None], m._support_x._p2[None]) for m in fitted]
+            )
         else:  # one model per pedestrian (its p₀ moves the data)
             fit, t = _relative_models(histories, p0, opts)
             self.owner = np.arange(len(histories))
@@ -475,7 +480,7 @@ class _BatchModels:
                 if opts.zp_reduction
                 else None
             )
-            supports = None
+            sorted_blocks = None if opts.zp_reduction else [sorted_supports(pt[:, :2], t)]
         self.T = t[self.owner]
         self.Pt = pt  # (M, 4, T_max), zero past each T
         if opts.zp_reduction:
@@ -483,14 +488,12 @@ class _BatchModels:
             self.zp = np.zeros((len(zp), 4, width))
             for i, z in enumerate(zp):  # zp_reduction only: one Girard reduction per model
                 self.zp[i, :, : z.shape[1]] = z
-            self.supports = None
         else:
             self.zp = None
-            self.supports = (
-                SortedSupports2D(pt[:, :2], t)
-                if supports is None
-                else SortedSupports2D.from_sorted(supports)
-            )
+        # the sorted supports of the position terms, as blocks: one SortedSupports2D is made
+        # of every bucket's (joined), never one per bucket
+        self.sorted_blocks = sorted_blocks
+        self.supports: SortedSupports2D | None = None
         # h_{Z_P}([0; e_a]) = Σ_i |p_i,2+a|: the input term of an axis-aligned (box) U_k.
         self.u_axes = np.abs((pt if self.zp is None else self.zp)[:, 2:]).sum(axis=2)[self.owner]
         self.buckets: list[_BatchModels] = [self]
@@ -501,21 +504,24 @@ class _BatchModels:
         recursion over all (its ~25 NumPy calls a step are paid once, not per bucket); the
         centre terms stay per bucket, each over its own T (no padding to the largest)."""
         if len(buckets) == 1:
-            return buckets[0]
+            only = buckets[0]
+            if only.sorted_blocks is not None:
+                only.supports = SortedSupports2D(only.sorted_blocks)
+            return only
         out = object.__new__(cls)
         first = np.cumsum([0] + [len(b.Pt) for b in buckets[:-1]])  # each bucket's model 0
         out.owner = np.concatenate([b.owner + f for b, f in zip(buckets, first, strict=True)])
         for name in ("C", "w_generators", "share", "T", "u_axes"):
             setattr(out, name, np.concatenate([getattr(b, name) for b in buckets]))
         out.w_center, out.Pt, out.buckets = buckets[0].w_center, None, buckets
-        out.zp = out.supports = None
+        out.zp = out.supports = out.sorted_blocks = None
         if buckets[0].zp is not None:
             width = max(b.zp.shape[2] for b in buckets)
             out.zp = np.concatenate(
                 [np.pad(b.zp, ((0, 0), (0, 0), (0, width - b.zp.shape[2]))) for b in buckets]
             )
         else:
-            out.supports = SortedSupports2D.concatenate([b.supports for b in buckets])
+            out.supports = SortedSupports2D([x for b in buckets for x in b.sorted_blocks])
         return out
 
     def centre_terms(self, z: FloatArray) -> FloatArray:

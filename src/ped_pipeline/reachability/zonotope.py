@@ -589,74 +589,54 @@ def _twice_prefix_minus_total(values: FloatArray) -> FloatArray:
     return out
 
 
+def sorted_supports(generators: FloatArray, counts: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Sorted pseudo-angle keys (M, q) and prefix sums 2·S_j − S (M, 2, q + 1) of M zonotopes
+    ⟨0, G_m⟩ (M, 2, q) with ``counts[m]`` real columns each (a block of
+    :class:`SortedSupports2D`; the padding's keys sort last)."""
+    width = generators.shape[-1]
+    padding = np.arange(width)[None, :] >= np.asarray(counts, dtype=np.int64)[:, None]
+    keys, order, p2 = _sorted_support_arrays(generators, padding)
+    return np.take_along_axis(keys, order, -1), p2
+
+
 class SortedSupports2D:
     """:class:`SortedSupport2D` of M centred 2-D zonotopes at once, each with its own generators
     (padded with zero columns to one width): one sort along the last axis, one ``searchsorted``
     for the directions of all of them (rows apart in one flat array by offsets of 4; the keys lie
     in [−1, 1]). ``counts`` (M,): each zonotope's number of real columns (the rest is padding).
 
-    Built from arrays already sorted (:meth:`from_sorted`, e.g. the ones of a
-    :class:`SortedSupport2D`) or from the generators (M, 2, q).
+    Built from sorted blocks (:func:`sorted_supports` of generators (M, 2, q), or the arrays of
+    :class:`SortedSupport2D` objects), several end to end.
     """
 
-    __slots__ = (
-        "_flat_keys",
-        "_flat_p2x",
-        "_flat_p2y",
-        "_keys",
-        "_offset",
-        "_owner",
-        "_p2",
-    )
+    __slots__ = ("_flat_keys", "_flat_p2x", "_flat_p2y", "_offset", "_owner")
 
-    def __init__(self, generators: FloatArray, counts: ArrayLike) -> None:
-        width = generators.shape[-1]
-        padding = np.arange(width)[None, :] >= np.asarray(counts, dtype=np.int64)[:, None]
-        keys, order, p2 = _sorted_support_arrays(generators, padding)
-        self._set(np.take_along_axis(keys, order, -1), p2)
-
-    @classmethod
-    def from_sorted(cls, supports: list[SortedSupport2D]) -> SortedSupports2D:
-        """The supports of :class:`SortedSupport2D` objects (their sorted keys and prefix sums)."""
-        return cls._stacked([s._keys[None] for s in supports], [s._p2[None] for s in supports])
-
-    @classmethod
-    def concatenate(cls, parts: list[SortedSupports2D]) -> SortedSupports2D:
-        """The zonotopes of several objects in one, in order (row r of the second part is row
-        r + M₁ of the result)."""
-        return cls._stacked([p._keys for p in parts], [p._p2 for p in parts])
-
-    @classmethod
-    def _stacked(cls, keys: list[FloatArray], p2: list[FloatArray]) -> SortedSupports2D:
-        """Sorted keys (M_i, w_i) and prefix sums (M_i, 2, w_i + 1) end to end, padded to the
-        widest (keys above all others; the prefix sums past w_i are never read)."""
-        width = max(k.shape[1] for k in keys)
-        all_keys = np.full((sum(len(k) for k in keys), width), _PAD_KEY)
-        all_p2 = np.zeros((len(all_keys), 2, width + 1))
+    def __init__(self, blocks: list[tuple[FloatArray, FloatArray]]) -> None:
+        """From blocks of sorted keys (M_i, w_i) and prefix sums (M_i, 2, w_i + 1)
+        (:func:`sorted_supports`), end to end (row r of the second block is row r + M₁), padded
+        to the widest: keys above all others, prefix sums never read there. Written straight
+        into the flat arrays of the searches."""
+        width = max(k.shape[1] for k, _ in blocks)
+        rows = sum(len(k) for k, _ in blocks)
+        keys = np.empty((rows, width))
+        self._flat_p2x, self._flat_p2y = np.zeros((2, rows * (width + 1)))
+        p2x = self._flat_p2x.reshape(rows, width + 1)
+        p2y = self._flat_p2y.reshape(rows, width + 1)
         row = 0
-        for k, p in zip(keys, p2, strict=True):  # one copy per part
-            all_keys[row : row + len(k), : k.shape[1]] = k
-            all_p2[row : row + len(k), :, : p.shape[2]] = p
-            row += len(k)
-        out = object.__new__(cls)
-        out._set(all_keys, all_p2)
-        return out
-
-    def _set(self, keys: FloatArray, p2: FloatArray) -> None:
-        self._keys, self._p2 = keys, p2  # sorted keys (M, width), 2·S_j − S (M, 2, width + 1)
-        self._flat_keys = self._owner = self._offset = None  # flattened at the first query
-
-    def _flatten(self) -> None:
-        rows = np.arange(len(self._keys))[:, None]
-        self._flat_keys = (self._keys + _ROW_OFFSET * rows).ravel()
-        self._flat_p2x = self._p2[:, 0].ravel()
-        self._flat_p2y = self._p2[:, 1].ravel()
+        for k, p2 in blocks:  # one copy per block
+            n, w = k.shape
+            offset = (_ROW_OFFSET * np.arange(row, row + n))[:, None]
+            np.add(k, offset, out=keys[row : row + n, :w])
+            keys[row : row + n, w:] = _PAD_KEY + offset
+            p2x[row : row + n, : w + 1] = p2[:, 0]
+            p2y[row : row + n, : w + 1] = p2[:, 1]
+            row += n
+        self._flat_keys = keys.ravel()
+        self._owner = self._offset = None
 
     def totals(self, directions: FloatArray, owner: NDArray[np.int64]) -> FloatArray:
         """Σ_j h_{owner[b]}(d_bj) over the columns of ``directions`` (B, 2, m), each row b with
         the zonotope ``owner[b]`` (B,): (B,). Zero columns add 0."""
-        if self._flat_keys is None:
-            self._flatten()
         offset, shift = self._offsets(owner)
         dx, dy = directions[:, 0], directions[:, 1]
         at = self._flat_keys.searchsorted(_direction_keys(dx, dy) + offset)

@@ -236,7 +236,8 @@ def anchor_on_pedestrian(
     else:
         first = out[:, 0, 2:4]
     shift = np.asarray(v0, dtype=np.float64)[None, :] - first  # δ_i, (K, 2)
-    rows = np.arange(out.shape[1], dtype=np.float64)[None, :, None] * dt
-    out[:, :, :2] += rows * shift[:, None, :]
-    out[:, :, 2:4] += shift[:, None, :]
+    rows = np.arange(out.shape[1], dtype=np.float64) * dt
+    for a in range(2):  # per coordinate: each operation runs along the rows, not over pairs
+        out[:, :, a] += rows * shift[:, a, None]
+        out[:, :, 2 + a] += shift[:, a, None]
     return out
