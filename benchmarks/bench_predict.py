@@ -164,6 +164,7 @@ def serve(project: Path, run_id: str, log: Path) -> tuple[subprocess.Popen, str]
         ["mlflow", "models", "serve", "-m", f"runs:/{run_id}/{MODEL_NAME}", "--env-manager",
          "local", "-h", "127.0.0.1", "-p", str(port), "-w", "1"],
         cwd=project, start_new_session=True, stdout=log.open("w"), stderr=subprocess.STDOUT,
+        env={**os.environ, "KEDRO_LOGGING_CONFIG": "conf/logging_serving.yml"},  # as documented
     )  # fmt: skip
     deadline = time.monotonic() + 300
     while True:

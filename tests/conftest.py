@@ -531,8 +531,8 @@ def served_sind_model(sind_run: SimpleNamespace, tmp_path_factory) -> Iterator[s
     server = subprocess.Popen(
         ["mlflow", "models", "serve", "-m", f"runs:/{sind_run.run_id}/{MODEL_NAME}",
          "--env-manager", "local", "-h", "127.0.0.1", "-p", str(port), "-w", "1"],
-        cwd=sind_run.project, env=kedro_env(TRACKING_URI), start_new_session=True,
-        stdout=log.open("w"), stderr=subprocess.STDOUT,
+        cwd=sind_run.project, start_new_session=True, stdout=log.open("w"), stderr=subprocess.STDOUT,
+        env={**kedro_env(TRACKING_URI), "KEDRO_LOGGING_CONFIG": "conf/logging_serving.yml"},
     )  # fmt: skip
     try:
         deadline = time.monotonic() + 180
