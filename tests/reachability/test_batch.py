@@ -54,3 +54,16 @@ def test_a_history_prepared_with_other_options_is_refused(rng):
         reachable_sets_batch([prepared], np.zeros((1, 2)), 48, ReachabilityOptions(order=5))
     with pytest.raises(ValueError, match="1 histories but 2 positions"):
         reachable_sets_batch([prepared], np.zeros((2, 2)), 48)
+
+
+def test_finite_says_whether_every_set_is_finite(rng):
+    """``ReachabilityResult.finite`` (from the batch's arrays) agrees with the sets themselves."""
+    history = walks(rng, k=6)
+    fast = history.copy()
+    fast[:, :, 2:4] *= 1e305  # measured inputs that overflow the sets to ±inf
+    with np.errstate(over="ignore", invalid="ignore"):
+        for h, expected in ((history, True), (fast, False)):
+            result = reachable_sets(h, np.zeros(2), steps=12, input_definition="measured")
+            every = all(np.isfinite(z.center).all() and np.isfinite(z.generators).all()
+                        for z in result.sets)  # fmt: skip
+            assert result.finite is expected and every is expected

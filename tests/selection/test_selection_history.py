@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -108,6 +109,14 @@ def test_fallback_chain():
 
     assert (
         run_chain(Selection(np.array([0])), bank, "X", "matched", broken).status
+        == "fallback_physics:reach_error"
+    )
+
+    def not_finite(h):  # sets that are not all finite (tests/reachability/test_batch.py)
+        return dataclasses.replace(reach(h), finite=False)
+
+    assert (
+        run_chain(Selection(np.array([0])), bank, "X", "matched", not_finite).status
         == "fallback_physics:reach_error"
     )
     other = run_chain(

@@ -351,10 +351,10 @@ def history_cache(predictor: Predictor) -> HistoryCache:
 
 
 class _Pending:
-    """What the deferred core answers the chain: sets to come (no set, so the chain's finiteness
-    test passes and it stops at this history, as it does when the sets are finite)."""
+    """What the deferred core answers the chain: sets to come (taken as finite, so the chain
+    stops at this history, as it does when the sets are finite)."""
 
-    sets = ()
+    finite = True
 
 
 _PENDING = _Pending()

@@ -80,10 +80,6 @@ class Outcome:
     dropped: int
 
 
-def _finite(result: ReachabilityResult) -> bool:
-    return all(np.isfinite(r.center).all() and np.isfinite(r.generators).all() for r in result.sets)
-
-
 def _try(
     reach: Callable[[np.ndarray], ReachabilityResult], history: np.ndarray
 ) -> tuple[ReachabilityResult | None, str | None]:
@@ -91,7 +87,7 @@ def _try(
         result = reach(history)
     except (ValueError, np.linalg.LinAlgError, FloatingPointError, OverflowError):
         return None, "reach_error"
-    return (result, None) if _finite(result) else (None, "reach_error")
+    return (result, None) if result.finite else (None, "reach_error")
 
 
 def run_chain(
