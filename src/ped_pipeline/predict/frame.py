@@ -527,8 +527,6 @@ def _answer(  # noqa: PLR0913, PLR0917 (the parts of one answer)
         outcome, sets = predictor._deliver(info, base, ctx)
     elif outcome.result is None:  # fallen to the physics bound
         _, sets = deliver(info, ctx, None, predictor.steps, predictor.a_max)
-    elif isinstance(outcome.result, ReachabilityResult):  # its arrays, not its zonotopes
-        sets = outcome.result
     else:
         sets = outcome.result.sets
     return predictor._answer_of(

@@ -391,8 +391,6 @@ class Predictor:
         labelled with the calibration and the place."""
         base = self.base_method(name)
         outcome, sets = self._deliver(info, base, ctx)
-        if isinstance(outcome.result, ReachabilityResult):  # its arrays, not its zonotopes
-            sets = outcome.result
         return self._answer_of(
             obs,
             info,
@@ -424,7 +422,7 @@ class Predictor:
         info: InstanceInfo,
         name: str,
         outcome: Outcome,
-        sets: ReachabilityResult | Sequence[Zonotope | SetUnion],
+        sets: Sequence[Zonotope | SetUnion],
         assignment: tuple[tuple[int, ...], float | None],
         lambdas: Mapping[str, np.ndarray],
         calibration: Calibration,
@@ -435,7 +433,8 @@ class Predictor:
         """The answer from a computed outcome and its sets R_0 … R_S (the one builder of answers:
         :meth:`predict` and the frame path alike): R_k scaled by λ_k of ``calibrated_as`` (default
         the method; the physics box's answers: ``physics``), its context group's λ_k with
-        Mondrian calibration, labelled."""
+        Mondrian calibration, labelled. The sets of a reachability result are read from its
+        arrays (``step_sets``), never built as zonotopes here."""
         clusters, distance = assignment
         scale, calibration = self._scale(calibrated_as or name, info, lambdas, calibration)
         if difficulty is not None and scale is not None:  # locally adaptive: λ_k·d_k(x)
@@ -454,7 +453,12 @@ class Predictor:
             T=0 if outcome.result is None else int(outcome.result.T),
             level=calibration.level,
             calibration=calibration.label,
-            sets=step_sets(sets, scale, self.steps, self.context.options.dt),
+            sets=step_sets(
+                outcome.result if isinstance(outcome.result, ReachabilityResult) else sets,
+                scale,
+                self.steps,
+                self.context.options.dt,
+            ),
             fold=calibration.fold,
             new_intersection=not self.has_history(info.intersection),
             frame_flag=frame_flag,

@@ -10,7 +10,7 @@ import gc
 import logging
 import sys
 
-log = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 # glibc's mallopt parameters (malloc.h) and the values set: blocks up to 32 MiB (glibc's largest
 # threshold) come from the heap, and up to 256 MiB of freed heap stay in the process.
@@ -43,7 +43,7 @@ def _keep_freed_memory() -> bool:
     try:
         libc = ctypes.CDLL("libc.so.6")
     except OSError:  # not glibc (musl, …): its allocator keeps its own policy
-        log.debug("no libc.so.6: the allocator's thresholds are left as they are")
+        logger.debug("no libc.so.6: the allocator's thresholds are left as they are")
         return False
     mallopt = getattr(libc, "mallopt", None)
     if mallopt is None:

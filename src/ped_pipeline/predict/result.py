@@ -284,7 +284,7 @@ def _stacked_sets(answers: Sequence[MethodPrediction]) -> tuple[np.ndarray, np.n
             blocks.append(answer.sets.arrays())
         else:
             parts = [z for s in answer.sets for z in s.parts]
-            c, g = stack_2d(parts) if parts else (np.zeros((0, 2)), np.zeros((0, 2, 0)))
+            c, g = stack_2d(parts)
             blocks.append((c, g, np.array([z.n_generators for z in parts], dtype=np.int64)))
     if not blocks:
         return np.zeros((0, 2)), np.zeros((0, 2, 0)), np.zeros(0, dtype=np.int64)

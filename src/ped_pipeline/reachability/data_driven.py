@@ -460,11 +460,7 @@ class _BatchModels:
             for i, m in enumerate(fitted):  # one copy per distinct history
                 pt[i, :, : m.T] = m.Pt
             zp = [m.zp_reduced for m in fitted]
-            sorted_blocks = (
-                None
-                if opts.zp_reduction
-                else [(m._support_x._keys[None], m._support_x._p2[None]) for m in fitted]
-            )
+            sorted_blocks = None if opts.zp_reduction else [m._support_x.block() for m in fitted]
         else:  # one model per pedestrian (its p₀ moves the data)
             fit, t = _relative_models(histories, p0, opts)
             self.owner = np.arange(len(histories))

@@ -521,6 +521,11 @@ class SortedSupport2D:
         self._keys = keys.take(order)
         self._p2 = p2  # 2·S_j − S per axis, j = 0..q (S_0 = 0, S_q = S): (2, q + 1)
 
+    def block(self) -> tuple[FloatArray, FloatArray]:
+        """Its sorted keys (1, q) and prefix sums (1, 2, q + 1): a block of
+        :class:`SortedSupports2D`."""
+        return self._keys[None], self._p2[None]
+
     def _coefficients(self, directions: FloatArray) -> FloatArray:
         """(2, m): for directions d = (d_x, d_y) (columns), the row 2·S[idx] − S of each, so that
         h(d) = (2·S[idx] − S)ᵀ(d·sign(d_x)).
@@ -603,10 +608,10 @@ class SortedSupports2D:
     """:class:`SortedSupport2D` of M centred 2-D zonotopes at once, each with its own generators
     (padded with zero columns to one width): one sort along the last axis, one ``searchsorted``
     for the directions of all of them (rows apart in one flat array by offsets of 4; the keys lie
-    in [−1, 1]). ``counts`` (M,): each zonotope's number of real columns (the rest is padding).
+    in [−1, 1]).
 
-    Built from sorted blocks (:func:`sorted_supports` of generators (M, 2, q), or the arrays of
-    :class:`SortedSupport2D` objects), several end to end.
+    Built from sorted blocks (:func:`sorted_supports` of generators (M, 2, q) with each one's
+    number of real columns, or :meth:`SortedSupport2D.block`), several end to end.
     """
 
     __slots__ = ("_flat_keys", "_flat_p2x", "_flat_p2y", "_offset", "_owner")
