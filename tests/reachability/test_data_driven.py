@@ -15,9 +15,10 @@ from ped_pipeline.reachability import (
     ReachabilityOptions,
     ReachabilityResult,
     Zonotope,
+    load_compiled,
     reachable_sets,
 )
-from ped_pipeline.reachability.data_driven import DT, transitions
+from ped_pipeline.reachability.data_driven import DT, _centre_path, _generator_path, transitions
 
 from .test_zonotope import directions
 
@@ -158,6 +159,23 @@ def test_fused_loop_equals_the_object_recursion(rng):
             got = res.sets[k + 1]
             np.testing.assert_allclose(got.support(dirs), r.support(dirs), rtol=1e-10)
             np.testing.assert_allclose(got.center, r.center, rtol=1e-12, atol=1e-13)
+
+
+def test_one_compiled_recursion_serves_every_option_set(rng):
+    """``load_compiled`` loads the compiled recursion with the one signature that every option
+    set calls it with: a process that called it never compiles while it answers."""
+    load_compiled()
+    loaded = [list(kernel.signatures) for kernel in (_centre_path, _generator_path)]
+    h = walks(rng, k=8)
+    for kw in (
+        {},
+        {"zp_reduction": 5},
+        {"frame": "absolute", "noise": "paper", "input_definition": "measured"},
+        {"order": 10**6, "noise": [[0.01, 0.004], [0.005, -0.02]]},
+    ):
+        reachable_sets(h, np.array([0.5, -1.0]), steps=10, **kw)
+    assert [len(s) for s in loaded] == [1, 1]
+    assert [list(kernel.signatures) for kernel in (_centre_path, _generator_path)] == loaded
 
 
 def test_zp_reduction_is_sound(rng):

@@ -29,7 +29,7 @@ from ped_pipeline.reachability.data_driven import (
 )
 from ped_pipeline.selection.clusters import SPACE_OF, MethodState
 from ped_pipeline.selection.context import FoldContext, InstanceInfo
-from ped_pipeline.selection.engine import choose, deliver
+from ped_pipeline.selection.engine import choose, deliver, delivered_sets
 from ped_pipeline.selection.fallback import FALLBACK_PHYSICS, Outcome
 from ped_pipeline.selection.settings import BOX_METHODS, LABELING, PHYSICS
 from ped_pipeline.selection.unions import UnionResult
@@ -528,7 +528,7 @@ def _answer(  # noqa: PLR0913, PLR0917 (the parts of one answer)
     elif outcome.result is None:  # fallen to the physics bound
         _, sets = deliver(info, ctx, None, predictor.steps, predictor.a_max)
     else:
-        sets = outcome.result.sets
+        sets = delivered_sets(outcome.result)
     return predictor._answer_of(
         obs,
         info,

@@ -33,7 +33,6 @@ from ped_pipeline.evaluation.calibration import PREDICTOR_FOLDS, CalibrationSett
 from ped_pipeline.evaluation.context_coverage import GROUP, GROUP_SEPARATOR
 from ped_pipeline.evaluation.settings import EvaluationSettings
 from ped_pipeline.forecast import Forecast
-from ped_pipeline.reachability import ReachabilityResult, Zonotope
 from ped_pipeline.selection.clusters import (
     SPACE_OF,
     TRANSFORMER,
@@ -51,6 +50,7 @@ from ped_pipeline.selection.learned_centre import bank_forecast
 from ped_pipeline.selection.methods import methods as method_table
 from ped_pipeline.selection.oracle import UNAVAILABLE, label_chunk_values
 from ped_pipeline.selection.physics import physics_sets
+from ped_pipeline.selection.prediction import Delivered
 from ped_pipeline.selection.regions import Regions
 from ped_pipeline.selection.settings import (
     CONTEXT,
@@ -59,7 +59,6 @@ from ped_pipeline.selection.settings import (
     PHYSICS,
     ReachabilityConfig,
 )
-from ped_pipeline.selection.unions import SetUnion
 from ped_pipeline.trajectories import FEATURES
 from ped_pipeline.trajectories.context import UNKNOWN, ContextMap, ContextSettings, live_context
 
@@ -405,7 +404,7 @@ class Predictor:
 
     def _deliver(
         self, info: InstanceInfo, name: str, ctx: FoldContext
-    ) -> tuple[Outcome, list[Zonotope]]:
+    ) -> tuple[Outcome, Delivered]:
         """A method's outcome and sets R_0 … R_S for one pedestrian: ``engine.deliver`` (a
         selection method, or the physics bound), or ``learned_centre``'s box on its forecast
         (``physics_sets`` along the forecast path, as the evaluation's fold bounds)."""
@@ -422,7 +421,7 @@ class Predictor:
         info: InstanceInfo,
         name: str,
         outcome: Outcome,
-        sets: Sequence[Zonotope | SetUnion],
+        sets: Delivered,
         assignment: tuple[tuple[int, ...], float | None],
         lambdas: Mapping[str, np.ndarray],
         calibration: Calibration,
@@ -433,8 +432,8 @@ class Predictor:
         """The answer from a computed outcome and its sets R_0 … R_S (the one builder of answers:
         :meth:`predict` and the frame path alike): R_k scaled by λ_k of ``calibrated_as`` (default
         the method; the physics box's answers: ``physics``), its context group's λ_k with
-        Mondrian calibration, labelled. The sets of a reachability result are read from its
-        arrays (``step_sets``), never built as zonotopes here."""
+        Mondrian calibration, labelled. A reachability result's sets are read from its arrays
+        (``step_sets``), never built as zonotopes."""
         clusters, distance = assignment
         scale, calibration = self._scale(calibrated_as or name, info, lambdas, calibration)
         if difficulty is not None and scale is not None:  # locally adaptive: λ_k·d_k(x)
@@ -454,7 +453,7 @@ class Predictor:
             level=calibration.level,
             calibration=calibration.label,
             sets=step_sets(
-                outcome.result if isinstance(outcome.result, ReachabilityResult) else sets,
+                sets,
                 scale,
                 self.steps,
                 self.context.options.dt,

@@ -10,6 +10,8 @@ import gc
 import logging
 import sys
 
+from ped_pipeline.reachability import load_compiled
+
 logger = logging.getLogger(__name__)
 
 # glibc's mallopt parameters (malloc.h) and the values set: blocks up to 32 MiB (glibc's largest
@@ -23,6 +25,8 @@ TRIM_THRESHOLD = 256 << 20
 def settle_for_serving() -> dict[str, bool]:
     """Tune this process for many frames after the predictor's load; returns what was done.
 
+    * ``compiled_loaded``: the reachability recursion's compiled code is loaded (or compiled)
+      now, not by the first frame (:func:`~ped_pipeline.reachability.load_compiled`).
     * ``heap_frozen``: ``gc.collect()`` then ``gc.freeze()``. The loaded process holds ~600,000
       objects (the predictor, torch, pandas, MLflow); a frame's answers promote enough objects
       to set off a full collection every ~30 frames, which walked all of them (~0.5 s). Frozen,
@@ -32,9 +36,14 @@ def settle_for_serving() -> dict[str, bool]:
       returned to the system and faulted in again (~2,000 page faults a frame of 32 before; the
       encoder's forward ~15 % faster).
     """
+    load_compiled()  # before the freeze: what it loads is frozen too
     gc.collect()  # the load's garbage is freed, not frozen
     gc.freeze()
-    return {"heap_frozen": True, "freed_memory_kept": _keep_freed_memory()}
+    return {
+        "compiled_loaded": True,
+        "heap_frozen": True,
+        "freed_memory_kept": _keep_freed_memory(),
+    }
 
 
 def _keep_freed_memory() -> bool:

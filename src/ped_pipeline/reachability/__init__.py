@@ -7,6 +7,7 @@ from .data_driven import (
     DataDrivenModel,
     ReachabilityOptions,
     ReachabilityResult,
+    load_compiled,
     reachable_sets,
 )
 from .zonotope import SortedSupport2D, Zonotope
@@ -17,5 +18,6 @@ __all__ = [
     "ReachabilityResult",
     "SortedSupport2D",
     "Zonotope",
+    "load_compiled",
     "reachable_sets",
 ]

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -38,8 +39,9 @@ from .zonotope import (
     Zonotope,
     area_2d,
     gauge_2d,
+    girard_into,
     reduce_girard,
-    reduce_girard_batch,
+    sorted_support_total,
     sorted_supports,
 )
 
@@ -548,11 +550,16 @@ class _BatchModels:
             out += tmp.sum(axis=2)
         return out
 
-    def position_terms(self, g: FloatArray) -> FloatArray:
-        """Σ_j h_{Z_P}([g_bj; 0]) for each pedestrian's position generators g (B, 2, q): (B,)."""
+    def position_support(
+        self,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.int64]]:
+        """What :func:`_generator_path` reads for the position terms: the sorted supports' flat
+        keys and prefix sums (empty with ``zp_reduction``), Ẑ_P (M, 4, q̂) (no rows without it),
+        and each pedestrian's model."""
         if self.zp is not None:
-            return np.abs(g.transpose(0, 2, 1) @ self.zp[self.owner, :2]).sum(axis=(1, 2))
-        return self.supports.totals(g, self.owner)
+            empty = np.zeros((0, 0))
+            return empty, empty, empty, self.zp, self.owner
+        return (*self.supports.arrays, np.zeros((0, 4, 0)), self.owner)
 
 
 # ---------------------------------------------------------------------------------- recursion
@@ -635,43 +642,128 @@ def _propagate(
     u_center: FloatArray,
     u_half: FloatArray,
     *,
-    order: int,
-) -> tuple[FloatArray, list[tuple[FloatArray, NDArray[np.int64]]], FloatArray]:
+    order: float,
+) -> tuple[FloatArray, FloatArray, NDArray[np.int64], FloatArray]:
     """R₀ = X₀, R_{k+1} = reduce(M_Σ·(R_k × U_k) ⊕ W) for box inputs U_k = ⟨m_k, diag(h_k)⟩, for B
     pedestrians at once (X₀ = ⟨x0[b], x0_generators⟩, inputs (B, steps, 2)).
 
     The arithmetic of ``(product_cartesian(model, R, U)[0] + model.W).reduce(order)``
     (benchmarks/reference_reachability.py) on bare arrays, with what does not depend on R_k
-    computed for all steps at once: C_u·diag(h_k) = C_u * h_k, C_u m_k + c_w, and the input term
-    of s, Σ_a |h_k,a|·h_{Z_P}([0; e_a]). Returns the centres (B, steps + 1, 2), the generators of
-    R_1 … R_steps ((B, 2, q_k) each with each pedestrian's count (B,): its generators first, zero
-    columns after) and s (B, steps).
+    computed for all steps at once: C_u·diag(h_k) = C_u * h_k, C_u m_k + c_w, the centres, the
+    O(T) centre terms h_{Z_P}([c_k; m_k]) and the input terms Σ_a |h_k,a|·h_{Z_P}([0; e_a]). The
+    rest is sequential in k and runs compiled (:func:`_generator_path`). Returns the centres
+    (B, steps + 1, 2), the generators of R_1 … R_steps (B, steps, 2, q) with each one's count
+    (B, steps) (its generators first, zero columns after) and s (B, steps).
     """
     c = models.C
-    cx, wg = c[:, :, :2], models.w_generators
-    n, steps = len(x0), u_center.shape[1]
+    cx = _compiled_argument(c[:, :, :2])
     u_gens = c[:, None, :, 2:] * u_half[:, :, None, :]  # (B, steps, 2, 2): C_u diag(h_k)
     u_shift = u_center @ c[:, :, 2:].transpose(0, 2, 1) + models.w_center  # C_u m_k + c_w
     # The centres do not depend on the generators: c_{k+1} = C_x c_k + C_u m_k + c_w.
-    centers = np.empty((n, steps + 1, 2))
-    centers[:, 0] = x0
-    for k in range(steps):
-        centers[:, k + 1] = (cx @ centers[:, k, :, None])[..., 0] + u_shift[:, k]
-    # So the O(T) centre terms h_{Z_P}([c_k; m_k]) of all steps are one matrix product, and the
-    # input terms Σ_a |h_k,a|·h_{Z_P}([0; e_a]) one more.
+    centers = _centre_path(cx, _compiled_argument(u_shift), _compiled_argument(x0))
+    # So the O(T) centre terms of all steps are one matrix product, and the input terms one more.
     s = models.centre_terms(np.concatenate([centers[:, :-1], u_center], axis=2))
-    s += (np.abs(u_half) * models.u_axes[:, None, :]).sum(axis=2)
-    g = np.repeat(reduce_girard(x0_generators, np.inf)[None], n, axis=0)  # (zero ones deleted)
-    out = []
-    for k in range(steps):
-        s[:, k] += models.position_terms(g)  # Σ_j h_{Z_P}([g_j; 0]), O(q log T)
-        step = np.concatenate([cx @ g, u_gens[:, k], s[:, k, None, None] * wg, wg], axis=2)
-        counts = np.full(n, step.shape[2])
-        if step.shape[2] > 2 * order:  # Girard's rule applies past 2·order generators only
-            step, counts = reduce_girard_batch(step, order)
-        out.append((step, counts))
-        g = step[:, :, : counts.max()]
-    return centers, out, s
+    s = _compiled_argument(s + (np.abs(u_half) * models.u_axes[:, None, :]).sum(axis=2))
+    g0 = reduce_girard(x0_generators, np.inf)  # (zero ones deleted)
+    generators, counts = _generator_path(
+        *map(_compiled_argument, (cx, u_gens, models.w_generators)),
+        s,  # the position terms are added in place
+        _compiled_argument(g0),
+        float(order),
+        *map(_compiled_argument, models.position_support()),
+    )
+    return centers, generators, counts, s
+
+
+def _compiled_argument(array: NDArray[Any]) -> NDArray[Any]:
+    """``array`` as C-contiguous and writeable (a copy only where it is not): numba compiles one
+    version of a function per layout and flag of its arguments; with these, one serves all."""
+    return np.require(array, requirements=["C", "W"])
+
+
+@numba.njit(cache=True)
+def _centre_path(cx: FloatArray, u_shift: FloatArray, x0: FloatArray) -> FloatArray:
+    """c_0 = x0, c_{k+1} = C_x c_k + (C_u m_k + c_w) for each pedestrian: (B, steps + 1, 2)."""
+    n, steps = u_shift.shape[0], u_shift.shape[1]
+    centers = np.empty((n, steps + 1, 2))
+    for b in range(n):
+        x, y = x0[b, 0], x0[b, 1]
+        centers[b, 0, 0], centers[b, 0, 1] = x, y
+        for k in range(steps):
+            x, y = (
+                cx[b, 0, 0] * x + cx[b, 0, 1] * y + u_shift[b, k, 0],
+                cx[b, 1, 0] * x + cx[b, 1, 1] * y + u_shift[b, k, 1],
+            )
+            centers[b, k + 1, 0], centers[b, k + 1, 1] = x, y
+    return centers
+
+
+@numba.njit(cache=True)
+def _generator_path(  # noqa: PLR0913, PLR0917 (compiled: positional)
+    cx: FloatArray,
+    u_gens: FloatArray,
+    wg: FloatArray,
+    s: FloatArray,
+    g0: FloatArray,
+    order: float,
+    keys: FloatArray,
+    p2x: FloatArray,
+    p2y: FloatArray,
+    zp: FloatArray,
+    owner: NDArray[np.int64],
+) -> tuple[FloatArray, NDArray[np.int64]]:
+    """The generators of R_1 … R_steps of each pedestrian b, step by step: s_k += the position
+    term Σ_j h_{Z_P}([g_j; 0]) of R_k's generators g (O(q log T) from the sorted supports
+    ``keys``, ``p2x``, ``p2y`` of model ``owner[b]``, or with Ẑ_P = ``zp`` when it has rows), then
+    R_{k+1}'s generators [C_x g, C_u diag(h_k), s_k·W, W], Girard-reduced to ``order``
+    (:func:`girard_into`). ``s`` (B, steps) is updated in place. Returns the generators
+    (B, steps, 2, q_max), zero columns past each one's count, and the counts (B, steps)."""
+    n, steps, m = s.shape[0], s.shape[1], wg.shape[2]
+    grow = 2 + 2 * m  # columns a step adds before its reduction
+    width = g0.shape[1] + steps * grow
+    if width > 2 * order:  # a reduced step keeps ⌊2(order − 1)⌋ + 2 ≤ 2·order
+        width = int(2 * order)
+    out = np.zeros((n, steps, 2, width))
+    counts = np.zeros((n, steps), dtype=np.int64)
+    g = np.empty((2, max(width, g0.shape[1]) + grow))
+    step = np.empty_like(g)
+    for b in range(n):
+        r = owner[b]
+        q = g0.shape[1]
+        for j in range(q):
+            g[0, j], g[1, j] = g0[0, j], g0[1, j]
+        for k in range(steps):
+            if zp.shape[0]:
+                term = 0.0
+                for j in range(q):
+                    for i in range(zp.shape[2]):
+                        term += abs(g[0, j] * zp[r, 0, i] + g[1, j] * zp[r, 1, i])
+            else:
+                term = sorted_support_total(keys, p2x, p2y, r, g, q)
+            s[b, k] += term
+            for a in range(2):  # [C_x g, C_u diag(h_k), s_k·W, W], one row at a time
+                for j in range(q):
+                    step[a, j] = cx[b, a, 0] * g[0, j] + cx[b, a, 1] * g[1, j]
+                step[a, q], step[a, q + 1] = u_gens[b, k, a, 0], u_gens[b, k, a, 1]
+                for j in range(m):
+                    step[a, q + 2 + j] = s[b, k] * wg[b, a, j]
+                    step[a, q + 2 + m + j] = wg[b, a, j]
+            q = girard_into(step, q + grow, order, g)
+            for a in range(2):
+                for j in range(q):
+                    out[b, k, a, j] = g[a, j]
+            counts[b, k] = q
+    return out, counts
+
+
+def load_compiled() -> None:
+    """Load the recursion's compiled functions now (:func:`_centre_path`, :func:`_generator_path`),
+    by one small prediction: else the first :func:`reachable_sets` of a process pays it, ~0.5 s
+    from numba's cache, ~6 s to compile them the first time after an install. Called before a
+    process answers many frames (``predict.process.settle_for_serving``)."""
+    steps = np.arange(6.0)
+    track = np.stack([steps, np.sin(steps), np.ones(6), np.cos(steps)], axis=1)  # (6, 4)
+    reachable_sets(track.reshape(2, 3, 4), np.zeros(2), steps=2)
 
 
 def _validated(history: ArrayLike, p0: ArrayLike, steps: int) -> tuple[FloatArray, FloatArray]:
@@ -785,14 +877,10 @@ def _batch(
     u_center = np.stack([h.u_center for h in histories])
     u_half = np.stack([h.u_half for h in histories])
     x0 = np.array(opts.x0_generators).reshape(2, -1)
-    centers, generators, s = _propagate(models, p, x0, u_center, u_half, order=opts.order)
+    centers, generators, counts, s = _propagate(models, p, x0, u_center, u_half, order=opts.order)
     # every pedestrian's R_1 … R_S in one array, padded to the widest step (zero columns)
-    n, steps = len(p), len(generators)
-    padded = np.zeros((n, steps, 2, max((g.shape[2] for g, _ in generators), default=0)))
-    counts = np.zeros((n, steps), dtype=np.int64)
-    for k, (g, c) in enumerate(generators):  # over the steps
-        padded[:, k, :, : g.shape[2]] = g
-        counts[:, k] = c
+    n = len(p)
+    padded = generators[:, :, :, : counts.max(initial=0)]
     finite = np.isfinite(centers).all(axis=(1, 2)) & np.isfinite(padded).all(axis=(1, 2, 3))
     for array in (centers, padded, counts):
         array.flags.writeable = False

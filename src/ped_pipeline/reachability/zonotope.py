@@ -28,8 +28,10 @@ set, and only when called. :class:`SortedSupport2D` is the O(log q) support func
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -42,10 +44,8 @@ FloatArray = NDArray[np.float64]
 # as parallel when vertices are listed (the set does not change; only collinear vertices go).
 _PARALLEL_RTOL = 1e-12
 _TINY = np.finfo(np.float64).tiny  # keeps 0/0 out of pseudo-angles of zero directions
-# A key above every pseudo-angle (they lie in [−1, 1]): the padding columns of a batch sort last,
-# and rows are kept apart in one flat sorted array by offsets of this much per row.
+# A key above every pseudo-angle (they lie in [−1, 1]): the padding columns of a batch sort last.
 _PAD_KEY = 2.0
-_ROW_OFFSET = 4.0
 # A gauge ≤ 1 + this is inside: the round-off slack of ``contains`` (1e-9 of the reach, ≥ 1).
 GAUGE_INSIDE_TOL = 1e-9
 
@@ -285,28 +285,62 @@ class Zonotope:
 def reduce_girard(generators: FloatArray, order: float) -> FloatArray:
     """Girard's order reduction of a generator matrix with CORA's rule (see :meth:`Zonotope.reduce`).
 
-    Returns the reduced generator matrix: the kept generators (in partition order; the order of
-    generators does not change the set), then the box diag(Σ|g_reduced|).
+    Returns the reduced generator matrix: the kept generators in their order, then the box
+    diag(Σ|g_reduced|) when it reduced.
     """
     if order < 1:
         raise ValueError(f"reduction order must be ≥ 1, got {order}")
-    a = np.abs(generators)
-    n = a.shape[0]
-    norm1 = a[0] + a[1] if n == 2 else a.sum(axis=0)
-    g = generators
-    if not norm1.all():  # CORA deletes zero generators first
-        nonzero = norm1 > 0
-        g, a, norm1 = g[:, nonzero], a[:, nonzero], norm1[nonzero]
-    q = g.shape[1]
-    if q <= n * order:
-        return g
-    n_boxed = q - int(np.floor(n * (order - 1)))  # CORA keeps ⌊n(order − 1)⌋
-    if n_boxed >= q:
-        return np.diag(a.sum(axis=1))
-    score = np.minimum(a[0], a[1]) if n == 2 else norm1 - a.max(axis=0)  # ‖g‖₁ − ‖g‖∞
-    part = np.argpartition(score, n_boxed - 1)
-    box = np.eye(n) * a[:, part[:n_boxed]].sum(axis=1)
-    return np.concatenate([g[:, part[n_boxed:]], box], axis=1)
+    g = np.array(generators, dtype=np.float64, order="C")  # compacted in place: a copy
+    n, q = g.shape
+    out = np.empty((n, q + n))
+    return out[:, : girard_into(g, q, float(order), out)]
+
+
+@numba.njit(cache=True)
+def girard_into(g: FloatArray, q: int, order: float, out: FloatArray) -> int:
+    """:func:`reduce_girard` of the first q columns of g (n, ≥ q) into ``out`` (n, ≥ q + n),
+    compiled (the reachability recursion calls it every step). Deletes g's zero columns in place;
+    returns the number of columns written. Among generators of equal score the lower-indexed ones
+    are boxed first (a tie changes the set only if the tied generators are not axis-aligned)."""
+    n = g.shape[0]
+    kept = 0
+    for j in range(q):  # CORA deletes zero generators first
+        norm1 = 0.0
+        for i in range(n):
+            norm1 += abs(g[i, j])
+        if norm1 > 0.0:
+            for i in range(n):
+                g[i, kept] = g[i, j]
+            kept += 1
+    q = kept
+    boxed = np.zeros(q, dtype=np.bool_)
+    if q > n * order:
+        n_boxed = min(q, q - int(math.floor(n * (order - 1))))  # CORA keeps ⌊n(order − 1)⌋
+        score = np.empty(q)
+        for j in range(q):  # ‖g‖₁ − ‖g‖∞; in 2-D min(|g_x|, |g_y|)
+            norm1, top = 0.0, 0.0
+            for i in range(n):
+                norm1 += abs(g[i, j])
+                top = max(top, abs(g[i, j]))
+            score[j] = min(abs(g[0, j]), abs(g[1, j])) if n == 2 else norm1 - top
+        for j in np.argsort(score, kind="mergesort")[:n_boxed]:  # ties: the lower index first
+            boxed[j] = True
+    written = 0
+    for j in range(q):
+        if not boxed[j]:
+            for i in range(n):
+                out[i, written] = g[i, j]
+            written += 1
+    if q > n * order:  # the box diag(Σ|g_boxed|)
+        for i in range(n):
+            total = 0.0
+            for j in range(q):
+                if boxed[j]:
+                    total += abs(g[i, j])
+            for row in range(n):
+                out[row, written + i] = total if row == i else 0.0
+        written += n
+    return written
 
 
 def stack_2d(sets: list[Zonotope]) -> tuple[FloatArray, FloatArray]:
@@ -577,10 +611,11 @@ def _sorted_support_arrays(
     return keys, order, p2
 
 
-def _direction_keys(dx: FloatArray, dy: FloatArray) -> FloatArray:
+@numba.vectorize(cache=True)
+def _direction_keys(dx: float, dy: float) -> float:
     """The pseudo-angle of the boundary of each direction d = (d_x, d_y) among the sorted keys
-    (:meth:`SortedSupport2D._coefficients`)."""
-    return dy / (dx + np.copysign(np.abs(dy) + _TINY, dx))
+    (:meth:`SortedSupport2D._coefficients`): a ufunc, also called by compiled code."""
+    return dy / (dx + math.copysign(abs(dy) + _TINY, dx))
 
 
 def _twice_prefix_minus_total(values: FloatArray) -> FloatArray:
@@ -606,99 +641,49 @@ def sorted_supports(generators: FloatArray, counts: ArrayLike) -> tuple[FloatArr
 
 class SortedSupports2D:
     """:class:`SortedSupport2D` of M centred 2-D zonotopes at once, each with its own generators
-    (padded with zero columns to one width): one sort along the last axis, one ``searchsorted``
-    for the directions of all of them (rows apart in one flat array by offsets of 4; the keys lie
-    in [−1, 1]).
+    (padded with zero columns to one width): one sort along the last axis; the rows of sorted
+    keys and prefix sums that :func:`sorted_support_total` searches.
 
     Built from sorted blocks (:func:`sorted_supports` of generators (M, 2, q) with each one's
     number of real columns, or :meth:`SortedSupport2D.block`), several end to end.
     """
 
-    __slots__ = ("_flat_keys", "_flat_p2x", "_flat_p2y", "_offset", "_owner")
+    __slots__ = ("_keys", "_p2x", "_p2y")
 
     def __init__(self, blocks: list[tuple[FloatArray, FloatArray]]) -> None:
         """From blocks of sorted keys (M_i, w_i) and prefix sums (M_i, 2, w_i + 1)
         (:func:`sorted_supports`), end to end (row r of the second block is row r + M₁), padded
-        to the widest: keys above all others, prefix sums never read there. Written straight
-        into the flat arrays of the searches."""
+        to the widest: keys above all others, prefix sums never read there."""
         width = max(k.shape[1] for k, _ in blocks)
         rows = sum(len(k) for k, _ in blocks)
-        keys = np.empty((rows, width))
-        self._flat_p2x, self._flat_p2y = np.zeros((2, rows * (width + 1)))
-        p2x = self._flat_p2x.reshape(rows, width + 1)
-        p2y = self._flat_p2y.reshape(rows, width + 1)
+        self._keys = np.full((rows, width), _PAD_KEY)
+        self._p2x, self._p2y = np.zeros((2, rows, width + 1))
         row = 0
         for k, p2 in blocks:  # one copy per block
             n, w = k.shape
-            offset = (_ROW_OFFSET * np.arange(row, row + n))[:, None]
-            np.add(k, offset, out=keys[row : row + n, :w])
-            keys[row : row + n, w:] = _PAD_KEY + offset
-            p2x[row : row + n, : w + 1] = p2[:, 0]
-            p2y[row : row + n, : w + 1] = p2[:, 1]
+            self._keys[row : row + n, :w] = k
+            self._p2x[row : row + n, : w + 1] = p2[:, 0]
+            self._p2y[row : row + n, : w + 1] = p2[:, 1]
             row += n
-        self._flat_keys = keys.ravel()
-        self._owner = self._offset = None
 
-    def totals(self, directions: FloatArray, owner: NDArray[np.int64]) -> FloatArray:
-        """Σ_j h_{owner[b]}(d_bj) over the columns of ``directions`` (B, 2, m), each row b with
-        the zonotope ``owner[b]`` (B,): (B,). Zero columns add 0."""
-        offset, shift = self._offsets(owner)
-        dx, dy = directions[:, 0], directions[:, 1]
-        at = self._flat_keys.searchsorted(_direction_keys(dx, dy) + offset)
-        at += shift  # from the flat keys (width per row) to the prefix sums (width + 1 per row)
-        signed = self._flat_p2x.take(at) * dx
-        signed += self._flat_p2y.take(at) * dy
-        signed *= np.copysign(1.0, dx)
-        return signed.sum(axis=-1)
-
-    def _offsets(self, owner: NDArray[np.int64]) -> tuple[FloatArray, NDArray[np.int64]]:
-        if self._owner is not owner:  # the same owners every step of a recursion
-            self._owner = owner
-            self._offset = (_ROW_OFFSET * owner)[:, None], owner[:, None]
-        return self._offset
+    @property
+    def arrays(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The sorted keys (M, w) and the prefix sums per axis (M, w + 1) each, as
+        :func:`sorted_support_total` reads them."""
+        return self._keys, self._p2x, self._p2y
 
 
-def reduce_girard_batch(generators: FloatArray, order: float) -> tuple[FloatArray, FloatArray]:
-    """:func:`reduce_girard` of B 2-D generator matrices at once (B, 2, q), zero columns being
-    padding: per row, CORA's rule on its non-zero generators. Returns (B, 2, q') and the count
-    (B,) of each row's generators, which come first (the kept ones, then the box when the row
-    was reduced), zero columns after. The same set per row as :func:`reduce_girard`; among
-    generators of equal score the one boxed may differ, which changes the set only if the tied
-    ones are not axis-aligned (score 0: boxing them is exact)."""
-    if len(generators) == 1:  # one row: the plain rule (fewer array operations)
-        g = reduce_girard(generators[0], order)
-        return g[None], np.array([g.shape[1]])
-    if order < 1:
-        raise ValueError(f"reduction order must be ≥ 1, got {order}")
-    a = np.abs(generators)
-    nonzero = (a[:, 0] + a[:, 1]) > 0
-    n, q = len(generators), generators.shape[2]
-    q_nonzero = nonzero.sum(axis=1)
-    keep = int(np.floor(2 * (order - 1)))  # CORA keeps ⌊n(order − 1)⌋
-    reduced = q_nonzero > 2 * order
-    if not reduced.any() and (q_nonzero == q).all():
-        return generators, q_nonzero
-    boxed = np.where(reduced, q - keep, q - q_nonzero)  # per row: the lowest scores to box
-    score = np.where(nonzero, np.minimum(a[:, 0], a[:, 1]), -1.0)  # zero generators first
-    rows = np.arange(n)[:, None]
-    columns = generators.transpose(0, 2, 1)  # (B, q, 2): a row's generators by index
-    if (boxed == boxed[0]).all():  # the usual case: one partition for every row
-        first = int(boxed[0])
-        ranked = np.argpartition(score, first - 1, axis=1)
-        kept = columns[rows, ranked[:, first:]]
-        box = np.abs(columns[rows, ranked[:, :first]]).sum(axis=1)
-        counts = np.full(n, q - first)
-    else:  # rows with other numbers of zero generators: highest scores first, zeros after
-        ranked = np.argsort(-score, axis=1, kind="stable")
-        counts = q - boxed
-        first = (np.arange(q)[None, :] < counts[:, None])[:, :, None]
-        ordered = columns[rows, ranked]
-        kept = ordered * first
-        box = (np.abs(ordered) * ~first).sum(axis=1)
-    kept = kept.transpose(0, 2, 1)
-    out = np.zeros((n, 2, kept.shape[2] + 2))
-    out[:, :, : kept.shape[2]] = kept
-    rows = np.flatnonzero(reduced)
-    out[rows, 0, counts[rows]] = box[rows, 0]
-    out[rows, 1, counts[rows] + 1] = box[rows, 1]
-    return out, counts + 2 * reduced
+@numba.njit(cache=True)
+def sorted_support_total(  # noqa: PLR0917 (compiled: positional)
+    keys: FloatArray, p2x: FloatArray, p2y: FloatArray, row: int, g: FloatArray, q: int
+) -> float:
+    """Σ_j h_row(g_j) over the first q columns of ``g`` (2, ≥ q), h_row the support function of
+    zonotope ``row`` of a :class:`SortedSupports2D` (its :attr:`~SortedSupports2D.arrays`): one
+    binary search per column, as :meth:`SortedSupport2D._coefficients`."""
+    row_keys = keys[row]
+    total = 0.0
+    for j in range(q):
+        dx, dy = g[0, j], g[1, j]
+        at = np.searchsorted(row_keys, _direction_keys(dx, dy))
+        total += (p2x[row, at] * dx + p2y[row, at] * dy) * math.copysign(1.0, dx)
+    return total

@@ -33,7 +33,7 @@ from .instances import instance_arrays, observed_chunks
 from .learned_centre import learned_bounds
 from .oracle import UNAVAILABLE
 from .physics import fold_bounds, physics_sets, resolve_a_max, sets_velocity
-from .prediction import choose, deliver, predict, predict_instance
+from .prediction import choose, deliver, delivered_sets, predict, predict_instance
 from .rows import ordered_rows, physics_row, set_metrics
 from .settings import LABELING, LEARNED_CENTRE, PHYSICS, SelectionSettings
 
@@ -42,6 +42,7 @@ __all__ = [
     "calibration_plan",
     "choose",
     "deliver",
+    "delivered_sets",
     "physics_sets",
     "plan_folds",
     "predict",

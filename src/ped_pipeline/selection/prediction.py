@@ -17,7 +17,7 @@ from .fallback import OK, Outcome, run_chain
 from .history import anchor_on_pedestrian
 from .physics import physics_sets
 from .rows import centre_error, result_row, set_metrics
-from .unions import UNION_PARTS, UnionResult
+from .unions import UNION_PARTS, SetUnion, UnionResult
 
 # What the physics bound gives an instance: area (S,), inclusion (S,), gauge (S,), R₀ … R_S or None,
 # the distance of its centres to the truth (S,).
@@ -55,18 +55,30 @@ def choose(
     )
 
 
+# The sets R_0 … R_S an answer reads: a reachability result's arrays as they are (answers read
+# them without building zonotopes), or the sets one by one (a union's, the physics box's).
+Delivered = ReachabilityResult | list[Zonotope] | list[SetUnion]
+
+
+def delivered_sets(result: ReachabilityResult | UnionResult) -> Delivered:
+    """The sets of a chain's result as answers read them: a reachability result itself, a
+    union's sets R_0 … R_S."""
+    return result if isinstance(result, ReachabilityResult) else result.sets
+
+
 def deliver(
     info: InstanceInfo, ctx: FoldContext, select: Selector | None, steps: int, a_max: float
-) -> tuple[Outcome, list[Zonotope]]:
-    """A pedestrian's sets R_0 … R_steps without a truth: :func:`choose`, and the physics bound's
-    sets (``a_max``) where the chain ends there; ``select`` None is the physics bound itself."""
+) -> tuple[Outcome, Delivered]:
+    """A pedestrian's sets R_0 … R_steps without a truth (:data:`Delivered`): :func:`choose`, and
+    the physics bound's sets (``a_max``) where the chain ends there; ``select`` None is the
+    physics bound itself."""
     if select is None:
         return Outcome(OK, None, None, 0, 0, 0), physics_sets(
             info, a_max, steps, ctx.options, ctx.settings
         )
     outcome = choose(info, ctx, select, steps)
     if outcome.result is not None:
-        return outcome, list(outcome.result.sets)
+        return outcome, delivered_sets(outcome.result)
     return outcome, physics_sets(info, a_max, steps, ctx.options, ctx.settings)
 
 
