@@ -174,8 +174,7 @@ PROFILED = {  # the parts of one call of the core (cumulative ms per call)
     "_sorted_support_arrays": "the sort of P[:, :2]ᵀ by angle and its prefix sums",
     "centre_terms": "the exact O(S·T) centre terms",
     "_propagate": "the recursion (centre terms included)",
-    "reduce_girard_batch": "Girard reductions, 48 per call",
-    "totals": "the position terms, 48 per call",
+    "generator_path": "the compiled steps: position terms and Girard reductions, 48 per call",
     "_batch": "the whole batch, results built",
 }
 

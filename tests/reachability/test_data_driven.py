@@ -18,7 +18,8 @@ from ped_pipeline.reachability import (
     load_compiled,
     reachable_sets,
 )
-from ped_pipeline.reachability.data_driven import DT, _centre_path, _generator_path, transitions
+from ped_pipeline.reachability.compiled import centre_path, generator_path
+from ped_pipeline.reachability.data_driven import DT, transitions
 
 from .test_zonotope import directions
 
@@ -165,7 +166,7 @@ def test_one_compiled_recursion_serves_every_option_set(rng):
     """``load_compiled`` loads the compiled recursion with the one signature that every option
     set calls it with: a process that called it never compiles while it answers."""
     load_compiled()
-    loaded = [list(kernel.signatures) for kernel in (_centre_path, _generator_path)]
+    loaded = [list(kernel.signatures) for kernel in (centre_path, generator_path)]
     h = walks(rng, k=8)
     for kw in (
         {},
@@ -175,7 +176,7 @@ def test_one_compiled_recursion_serves_every_option_set(rng):
     ):
         reachable_sets(h, np.array([0.5, -1.0]), steps=10, **kw)
     assert [len(s) for s in loaded] == [1, 1]
-    assert [list(kernel.signatures) for kernel in (_centre_path, _generator_path)] == loaded
+    assert [list(kernel.signatures) for kernel in (centre_path, generator_path)] == loaded
 
 
 def test_zp_reduction_is_sound(rng):

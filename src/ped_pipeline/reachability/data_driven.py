@@ -27,21 +27,19 @@ from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
-import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ped_pipeline.constants import DT  # SinD sample period
 
+from .compiled import centre_path, generator_path, support_sums
 from .zonotope import (
     SortedSupport2D,
     SortedSupports2D,
     Zonotope,
     area_2d,
     gauge_2d,
-    girard_into,
     reduce_girard,
-    sorted_support_total,
     sorted_supports,
 )
 
@@ -156,8 +154,9 @@ class DataDrivenModel:
     """The matrix zonotope M_Σ = (X₊ − M_w)·D^† kept in factored form (C, Pᵀ, W) (docs/method.md §4).
 
     Use :meth:`from_data`. :func:`reachable_sets` takes the collapsed product M_Σ·(R × U) from
-    its terms (:meth:`centre_terms`, :meth:`position_term`); the explicit M_Σ and the product on
-    zonotope objects are reference implementations in ``benchmarks/reference_reachability.py``.
+    its terms (the centre terms h_{Z_P}(z) and :meth:`position_term`); the explicit M_Σ and the
+    product on zonotope objects are reference implementations in
+    ``benchmarks/reference_reachability.py``.
 
     Attributes:
         C: centre of M_Σ, (2, 4) = [A B] of the least-squares model when c_w = 0.
@@ -214,21 +213,6 @@ class DataDrivenModel:
         fit = _fit_models(d[None], x_plus[None], t, noise, noise_quantile)
         w = Zonotope(fit.w_center, fit.w_generators[0])
         return cls(fit.C[0], fit.Pt[0], w, float(fit.share[0]), zp_reduction)
-
-    def centre_terms(self, z: FloatArray, block: int = 1024) -> FloatArray:
-        """h_{Z_P}(z_k) for many centres z (m, 4) at once: (m,). The data columns are taken in
-        blocks through one reused m × ``block`` buffer (measured faster here than allocating a
-        large temporary per block), so the extra memory is m × ``block``, not m × T."""
-        zp = self.Pt if self.zp_reduced is None else self.zp_reduced
-        out = np.zeros(len(z))
-        buffer = np.empty((len(z), min(block, zp.shape[1])))
-        for start in range(0, zp.shape[1], block):
-            part = zp[:, start : start + block]
-            tmp = buffer[:, : part.shape[1]]
-            np.matmul(z, part, out=tmp)
-            np.abs(tmp, out=tmp)
-            out += tmp.sum(axis=1)
-        return out
 
     def position_term(self, g: FloatArray) -> float:
         """Σ_j h_{Z_P}([g_j; 0]) for position generators g (2, q): O(q log T) exact, or with Ẑ_P."""
@@ -531,29 +515,23 @@ class _BatchModels:
             [b._centre_terms(part) for b, part in zip(self.buckets, np.split(z, ends), strict=True)]
         )
 
-    def _centre_terms(self, z: FloatArray, buffer_floats: int = 1 << 17) -> FloatArray:
-        """:meth:`centre_terms` of one bucket, as :meth:`DataDrivenModel.centre_terms`: the
-        columns in blocks through one reused buffer of about ``buffer_floats`` (1 MiB; at least
-        128 columns, at most 1,024)."""
-        zp = self.Pt if self.zp is None else self.zp
-        block = min(1024, max(128, buffer_floats // (z.shape[0] * z.shape[1])))
-        shared = len(zp) != len(z) or (self.owner != np.arange(len(z))).any()
-        out = np.zeros(z.shape[:2])
-        buffer = np.empty((*z.shape[:2], min(block, zp.shape[2])))
-        for start in range(0, zp.shape[2], block):
-            part = zp[:, :, start : start + block]
-            if shared:
-                part = part[self.owner]
-            tmp = buffer[:, :, : part.shape[2]]
-            np.matmul(z, part, out=tmp)
-            np.abs(tmp, out=tmp)
-            out += tmp.sum(axis=2)
-        return out
+    def _centre_terms(self, z: FloatArray) -> FloatArray:
+        """:meth:`centre_terms` of one bucket: each pedestrian's own T columns of Pᵀ (all of
+        Ẑ_P's with ``zp_reduction``), compiled (:func:`~.compiled.support_sums`)."""
+        zp, columns = (self.Pt, self.T) if self.zp is None else (self.zp, None)
+        if columns is None:
+            columns = np.full(len(z), zp.shape[2])
+        return support_sums(
+            _compiled_argument(z.transpose(0, 2, 1)),
+            _compiled_argument(zp),
+            _compiled_argument(self.owner),
+            _compiled_argument(columns),
+        )
 
     def position_support(
         self,
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.int64]]:
-        """What :func:`_generator_path` reads for the position terms: the sorted supports' flat
+        """What :func:`~.compiled.generator_path` reads for the position terms: the sorted supports' flat
         keys and prefix sums (empty with ``zp_reduction``), Ẑ_P (M, 4, q̂) (no rows without it),
         and each pedestrian's model."""
         if self.zp is not None:
@@ -651,7 +629,7 @@ def _propagate(
     (benchmarks/reference_reachability.py) on bare arrays, with what does not depend on R_k
     computed for all steps at once: C_u·diag(h_k) = C_u * h_k, C_u m_k + c_w, the centres, the
     O(T) centre terms h_{Z_P}([c_k; m_k]) and the input terms Σ_a |h_k,a|·h_{Z_P}([0; e_a]). The
-    rest is sequential in k and runs compiled (:func:`_generator_path`). Returns the centres
+    rest is sequential in k and runs compiled (:func:`~.compiled.generator_path`). Returns the centres
     (B, steps + 1, 2), the generators of R_1 … R_steps (B, steps, 2, q) with each one's count
     (B, steps) (its generators first, zero columns after) and s (B, steps).
     """
@@ -660,12 +638,12 @@ def _propagate(
     u_gens = c[:, None, :, 2:] * u_half[:, :, None, :]  # (B, steps, 2, 2): C_u diag(h_k)
     u_shift = u_center @ c[:, :, 2:].transpose(0, 2, 1) + models.w_center  # C_u m_k + c_w
     # The centres do not depend on the generators: c_{k+1} = C_x c_k + C_u m_k + c_w.
-    centers = _centre_path(cx, _compiled_argument(u_shift), _compiled_argument(x0))
+    centers = centre_path(cx, _compiled_argument(u_shift), _compiled_argument(x0))
     # So the O(T) centre terms of all steps are one matrix product, and the input terms one more.
     s = models.centre_terms(np.concatenate([centers[:, :-1], u_center], axis=2))
     s = _compiled_argument(s + (np.abs(u_half) * models.u_axes[:, None, :]).sum(axis=2))
     g0 = reduce_girard(x0_generators, np.inf)  # (zero ones deleted)
-    generators, counts = _generator_path(
+    generators, counts = generator_path(
         *map(_compiled_argument, (cx, u_gens, models.w_generators)),
         s,  # the position terms are added in place
         _compiled_argument(g0),
@@ -681,83 +659,8 @@ def _compiled_argument(array: NDArray[Any]) -> NDArray[Any]:
     return np.require(array, requirements=["C", "W"])
 
 
-@numba.njit(cache=True)
-def _centre_path(cx: FloatArray, u_shift: FloatArray, x0: FloatArray) -> FloatArray:
-    """c_0 = x0, c_{k+1} = C_x c_k + (C_u m_k + c_w) for each pedestrian: (B, steps + 1, 2)."""
-    n, steps = u_shift.shape[0], u_shift.shape[1]
-    centers = np.empty((n, steps + 1, 2))
-    for b in range(n):
-        x, y = x0[b, 0], x0[b, 1]
-        centers[b, 0, 0], centers[b, 0, 1] = x, y
-        for k in range(steps):
-            x, y = (
-                cx[b, 0, 0] * x + cx[b, 0, 1] * y + u_shift[b, k, 0],
-                cx[b, 1, 0] * x + cx[b, 1, 1] * y + u_shift[b, k, 1],
-            )
-            centers[b, k + 1, 0], centers[b, k + 1, 1] = x, y
-    return centers
-
-
-@numba.njit(cache=True)
-def _generator_path(  # noqa: PLR0913, PLR0917 (compiled: positional)
-    cx: FloatArray,
-    u_gens: FloatArray,
-    wg: FloatArray,
-    s: FloatArray,
-    g0: FloatArray,
-    order: float,
-    keys: FloatArray,
-    p2x: FloatArray,
-    p2y: FloatArray,
-    zp: FloatArray,
-    owner: NDArray[np.int64],
-) -> tuple[FloatArray, NDArray[np.int64]]:
-    """The generators of R_1 … R_steps of each pedestrian b, step by step: s_k += the position
-    term Σ_j h_{Z_P}([g_j; 0]) of R_k's generators g (O(q log T) from the sorted supports
-    ``keys``, ``p2x``, ``p2y`` of model ``owner[b]``, or with Ẑ_P = ``zp`` when it has rows), then
-    R_{k+1}'s generators [C_x g, C_u diag(h_k), s_k·W, W], Girard-reduced to ``order``
-    (:func:`girard_into`). ``s`` (B, steps) is updated in place. Returns the generators
-    (B, steps, 2, q_max), zero columns past each one's count, and the counts (B, steps)."""
-    n, steps, m = s.shape[0], s.shape[1], wg.shape[2]
-    grow = 2 + 2 * m  # columns a step adds before its reduction
-    width = g0.shape[1] + steps * grow
-    if width > 2 * order:  # a reduced step keeps ⌊2(order − 1)⌋ + 2 ≤ 2·order
-        width = int(2 * order)
-    out = np.zeros((n, steps, 2, width))
-    counts = np.zeros((n, steps), dtype=np.int64)
-    g = np.empty((2, max(width, g0.shape[1]) + grow))
-    step = np.empty_like(g)
-    for b in range(n):
-        r = owner[b]
-        q = g0.shape[1]
-        for j in range(q):
-            g[0, j], g[1, j] = g0[0, j], g0[1, j]
-        for k in range(steps):
-            if zp.shape[0]:
-                term = 0.0
-                for j in range(q):
-                    for i in range(zp.shape[2]):
-                        term += abs(g[0, j] * zp[r, 0, i] + g[1, j] * zp[r, 1, i])
-            else:
-                term = sorted_support_total(keys, p2x, p2y, r, g, q)
-            s[b, k] += term
-            for a in range(2):  # [C_x g, C_u diag(h_k), s_k·W, W], one row at a time
-                for j in range(q):
-                    step[a, j] = cx[b, a, 0] * g[0, j] + cx[b, a, 1] * g[1, j]
-                step[a, q], step[a, q + 1] = u_gens[b, k, a, 0], u_gens[b, k, a, 1]
-                for j in range(m):
-                    step[a, q + 2 + j] = s[b, k] * wg[b, a, j]
-                    step[a, q + 2 + m + j] = wg[b, a, j]
-            q = girard_into(step, q + grow, order, g)
-            for a in range(2):
-                for j in range(q):
-                    out[b, k, a, j] = g[a, j]
-            counts[b, k] = q
-    return out, counts
-
-
 def load_compiled() -> None:
-    """Load the recursion's compiled functions now (:func:`_centre_path`, :func:`_generator_path`),
+    """Load the recursion's compiled functions now (:func:`~.compiled.centre_path`, :func:`~.compiled.generator_path`),
     by one small prediction: else the first :func:`reachable_sets` of a process pays it, ~0.5 s
     from numba's cache, ~6 s to compile them the first time after an install. Called before a
     process answers many frames (``predict.process.settle_for_serving``)."""

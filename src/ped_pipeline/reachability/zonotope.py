@@ -28,12 +28,12 @@ set, and only when called. :class:`SortedSupport2D` is the O(log q) support func
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING, Any
 
-import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from .compiled import TINY, direction_keys, girard_into
 
 if TYPE_CHECKING:
     from matplotlib.patches import Polygon
@@ -43,7 +43,6 @@ FloatArray = NDArray[np.float64]
 # Two sorted 2-D generators whose cross product is below this fraction of |g_i||g_j| are merged
 # as parallel when vertices are listed (the set does not change; only collinear vertices go).
 _PARALLEL_RTOL = 1e-12
-_TINY = np.finfo(np.float64).tiny  # keeps 0/0 out of pseudo-angles of zero directions
 # A key above every pseudo-angle (they lie in [−1, 1]): the padding columns of a batch sort last.
 _PAD_KEY = 2.0
 # A gauge ≤ 1 + this is inside: the round-off slack of ``contains`` (1e-9 of the reach, ≥ 1).
@@ -296,53 +295,6 @@ def reduce_girard(generators: FloatArray, order: float) -> FloatArray:
     return out[:, : girard_into(g, q, float(order), out)]
 
 
-@numba.njit(cache=True)
-def girard_into(g: FloatArray, q: int, order: float, out: FloatArray) -> int:
-    """:func:`reduce_girard` of the first q columns of g (n, ≥ q) into ``out`` (n, ≥ q + n),
-    compiled (the reachability recursion calls it every step). Deletes g's zero columns in place;
-    returns the number of columns written. Among generators of equal score the lower-indexed ones
-    are boxed first (a tie changes the set only if the tied generators are not axis-aligned)."""
-    n = g.shape[0]
-    kept = 0
-    for j in range(q):  # CORA deletes zero generators first
-        norm1 = 0.0
-        for i in range(n):
-            norm1 += abs(g[i, j])
-        if norm1 > 0.0:
-            for i in range(n):
-                g[i, kept] = g[i, j]
-            kept += 1
-    q = kept
-    boxed = np.zeros(q, dtype=np.bool_)
-    if q > n * order:
-        n_boxed = min(q, q - int(math.floor(n * (order - 1))))  # CORA keeps ⌊n(order − 1)⌋
-        score = np.empty(q)
-        for j in range(q):  # ‖g‖₁ − ‖g‖∞; in 2-D min(|g_x|, |g_y|)
-            norm1, top = 0.0, 0.0
-            for i in range(n):
-                norm1 += abs(g[i, j])
-                top = max(top, abs(g[i, j]))
-            score[j] = min(abs(g[0, j]), abs(g[1, j])) if n == 2 else norm1 - top
-        for j in np.argsort(score, kind="mergesort")[:n_boxed]:  # ties: the lower index first
-            boxed[j] = True
-    written = 0
-    for j in range(q):
-        if not boxed[j]:
-            for i in range(n):
-                out[i, written] = g[i, j]
-            written += 1
-    if q > n * order:  # the box diag(Σ|g_boxed|)
-        for i in range(n):
-            total = 0.0
-            for j in range(q):
-                if boxed[j]:
-                    total += abs(g[i, j])
-            for row in range(n):
-                out[row, written + i] = total if row == i else 0.0
-        written += n
-    return written
-
-
 def stack_2d(sets: list[Zonotope]) -> tuple[FloatArray, FloatArray]:
     """Centres (B, 2) and generators (B, 2, q_max) of B 2-D zonotopes, the generator matrices
     padded with zero columns (a zero generator does not change the set): the input of
@@ -568,7 +520,7 @@ class SortedSupport2D:
         multiplying through by the signs, gives the boundary's pseudo-angle
         d_y / (d_x + sign(d_x)(|d_y| + tiny)) and h(d) = ±(2·S[idx] − S)ᵀd_folded.
         """
-        return self._p2.take(self._keys.searchsorted(_direction_keys(*directions)), axis=1)
+        return self._p2.take(self._keys.searchsorted(direction_keys(*directions)), axis=1)
 
     def total(self, directions: FloatArray) -> float:
         """Σ_j h(d_j) over the columns of ``directions`` (2, m) (the per-step term of the
@@ -595,7 +547,7 @@ def _sorted_support_arrays(
     fy = np.abs(gy)
     keys = np.abs(fx)  # then −fx / (|fx| + fy + tiny), in place
     keys += fy
-    keys += _TINY
+    keys += TINY
     np.divide(fx, keys, out=keys)
     np.negative(keys, out=keys)
     if padding is not None:
@@ -609,13 +561,6 @@ def _sorted_support_arrays(
         axis=-2,
     )
     return keys, order, p2
-
-
-@numba.vectorize(cache=True)
-def _direction_keys(dx: float, dy: float) -> float:
-    """The pseudo-angle of the boundary of each direction d = (d_x, d_y) among the sorted keys
-    (:meth:`SortedSupport2D._coefficients`): a ufunc, also called by compiled code."""
-    return dy / (dx + math.copysign(abs(dy) + _TINY, dx))
 
 
 def _twice_prefix_minus_total(values: FloatArray) -> FloatArray:
@@ -642,7 +587,7 @@ def sorted_supports(generators: FloatArray, counts: ArrayLike) -> tuple[FloatArr
 class SortedSupports2D:
     """:class:`SortedSupport2D` of M centred 2-D zonotopes at once, each with its own generators
     (padded with zero columns to one width): one sort along the last axis; the rows of sorted
-    keys and prefix sums that :func:`sorted_support_total` searches.
+    keys and prefix sums that ``compiled.sorted_support_total`` searches.
 
     Built from sorted blocks (:func:`sorted_supports` of generators (M, 2, q) with each one's
     number of real columns, or :meth:`SortedSupport2D.block`), several end to end.
@@ -669,21 +614,5 @@ class SortedSupports2D:
     @property
     def arrays(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """The sorted keys (M, w) and the prefix sums per axis (M, w + 1) each, as
-        :func:`sorted_support_total` reads them."""
+        ``compiled.sorted_support_total`` reads them."""
         return self._keys, self._p2x, self._p2y
-
-
-@numba.njit(cache=True)
-def sorted_support_total(  # noqa: PLR0917 (compiled: positional)
-    keys: FloatArray, p2x: FloatArray, p2y: FloatArray, row: int, g: FloatArray, q: int
-) -> float:
-    """Σ_j h_row(g_j) over the first q columns of ``g`` (2, ≥ q), h_row the support function of
-    zonotope ``row`` of a :class:`SortedSupports2D` (its :attr:`~SortedSupports2D.arrays`): one
-    binary search per column, as :meth:`SortedSupport2D._coefficients`."""
-    row_keys = keys[row]
-    total = 0.0
-    for j in range(q):
-        dx, dy = g[0, j], g[1, j]
-        at = np.searchsorted(row_keys, _direction_keys(dx, dy))
-        total += (p2x[row, at] * dx + p2y[row, at] * dy) * math.copysign(1.0, dx)
-    return total
