@@ -171,7 +171,7 @@ PROFILED = {  # the parts of one call of the core (cumulative ms per call)
     "prepare_history": "the p₀-free part: checks, transitions, input sets (absolute: the model)",
     "__init__": "the models of the batch: fit (relative frame) and sorted supports",
     "_fit_models": "Gram, pseudo-inverse, Pᵀ, residuals, W, residual share",
-    "_sorted_support_arrays": "the sort of P[:, :2]ᵀ by angle and its prefix sums",
+    "sorted_supports": "the sort of P[:, :2]ᵀ by angle and its prefix sums",
     "centre_terms": "the exact O(S·T) centre terms",
     "_propagate": "the recursion (centre terms included)",
     "generator_path": "the compiled steps: position terms and Girard reductions, 48 per call",

@@ -29,18 +29,19 @@ def direction_keys(dx: float, dy: float) -> float:
 
 
 @numba.njit(cache=True)
-def sorted_support_total(  # noqa: PLR0917 (compiled: positional)
-    keys: FloatArray, p2x: FloatArray, p2y: FloatArray, row: int, g: FloatArray, q: int
+def sorted_support_total(
+    keys: FloatArray, p2: FloatArray, row: int, g: FloatArray, q: int
 ) -> float:
     """Σ_j h_row(g_j) over the first q columns of ``g`` (2, ≥ q), h_row the support function of
-    zonotope ``row`` of a ``zonotope.SortedSupports2D`` (its ``arrays``): one binary search per
-    column, as ``SortedSupport2D._coefficients``."""
+    zonotope ``row`` of a ``zonotope.SortedSupports2D`` (its ``arrays``: sorted keys (M, w),
+    prefix sums (M, 2, w + 1)): one binary search per column, as
+    ``SortedSupport2D._coefficients``."""
     row_keys = keys[row]
     total = 0.0
     for j in range(q):
         dx, dy = g[0, j], g[1, j]
         at = np.searchsorted(row_keys, direction_keys(dx, dy))
-        total += (p2x[row, at] * dx + p2y[row, at] * dy) * math.copysign(1.0, dx)
+        total += (p2[row, 0, at] * dx + p2[row, 1, at] * dy) * math.copysign(1.0, dx)
     return total
 
 
@@ -141,14 +142,13 @@ def generator_path(  # noqa: PLR0913, PLR0917 (compiled: positional)
     g0: FloatArray,
     order: float,
     keys: FloatArray,
-    p2x: FloatArray,
-    p2y: FloatArray,
+    p2: FloatArray,
     zp: FloatArray,
     owner: NDArray[np.int64],
 ) -> tuple[FloatArray, NDArray[np.int64]]:
     """The generators of R_1 … R_steps of each pedestrian b, step by step: s_k += the position
     term Σ_j h_{Z_P}([g_j; 0]) of R_k's generators g (O(q log T) from the sorted supports
-    ``keys``, ``p2x``, ``p2y`` of model ``owner[b]``, or with Ẑ_P = ``zp`` when it has rows), then
+    ``keys``, ``p2`` of model ``owner[b]``, or with Ẑ_P = ``zp`` when it has rows), then
     R_{k+1}'s generators [C_x g, C_u diag(h_k), s_k·W, W], Girard-reduced to ``order``
     (:func:`girard_into`). ``s`` (B, steps) is updated in place. Returns the generators
     (B, steps, 2, q_max), zero columns past each one's count, and the counts (B, steps)."""
@@ -173,7 +173,7 @@ def generator_path(  # noqa: PLR0913, PLR0917 (compiled: positional)
                     for i in range(zp.shape[2]):
                         term += abs(g[0, j] * zp[r, 0, i] + g[1, j] * zp[r, 1, i])
             else:
-                term = sorted_support_total(keys, p2x, p2y, r, g, q)
+                term = sorted_support_total(keys, p2, r, g, q)
             s[b, k] += term
             for a in range(2):  # [C_x g, C_u diag(h_k), s_k·W, W], one row at a time
                 for j in range(q):
@@ -206,3 +206,44 @@ def support_sums(
             for k in range(steps):
                 total[k] += abs(zb[0, k] * p0 + zb[1, k] * p1 + zb[2, k] * p2 + zb[3, k] * p3)
     return out
+
+
+@numba.njit(cache=True)
+def folded_keys(
+    generators: FloatArray, counts: NDArray[np.int64], pad_key: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """For M zonotopes' generators (rows 0 and 1 of (M, ≥ 2, q)): the generators folded to
+    g_y ≥ 0, (fx, |g_y|) (M, q) each, and their pseudo-angle keys −fx / (|fx| + |g_y| + tiny)
+    (M, q), ``pad_key`` past each one's ``counts[m]`` real columns (``zonotope.sorted_supports``)."""
+    n, q = generators.shape[0], generators.shape[2]
+    fx, fy, keys = np.empty((n, q)), np.empty((n, q)), np.empty((n, q))
+    for m in range(n):
+        for j in range(q):
+            x = generators[m, 0, j] * math.copysign(1.0, generators[m, 1, j])
+            y = abs(generators[m, 1, j])
+            fx[m, j], fy[m, j] = x, y
+            keys[m, j] = pad_key if j >= counts[m] else -(x / (abs(x) + y + TINY))
+    return fx, fy, keys
+
+
+@numba.njit(cache=True)
+def sorted_prefix_sums(
+    keys: FloatArray, fx: FloatArray, fy: FloatArray, order: NDArray[np.int64]
+) -> tuple[FloatArray, FloatArray]:
+    """The keys (M, q) in ``order`` (each row's argsort), and 2·S_j − S per axis (M, 2, q + 1)
+    of the folded generators in that order (S_j the prefix sums, S = S_q), in one pass a row."""
+    n, q = keys.shape
+    ordered, p2 = np.empty((n, q)), np.empty((n, 2, q + 1))
+    for m in range(n):
+        sx, sy = 0.0, 0.0
+        p2[m, 0, 0], p2[m, 1, 0] = 0.0, 0.0
+        for j in range(q):
+            i = order[m, j]
+            ordered[m, j] = keys[m, i]
+            sx += fx[m, i]
+            sy += fy[m, i]
+            p2[m, 0, j + 1], p2[m, 1, j + 1] = sx, sy
+        for j in range(q + 1):  # as 2·S_j − (2·S)/2
+            p2[m, 0, j] = 2.0 * p2[m, 0, j] - (2.0 * sx) / 2.0
+            p2[m, 1, j] = 2.0 * p2[m, 1, j] - (2.0 * sy) / 2.0
+    return ordered, p2

@@ -462,7 +462,7 @@ class _BatchModels:
                 if opts.zp_reduction
                 else None
             )
-            sorted_blocks = None if opts.zp_reduction else [sorted_supports(pt[:, :2], t)]
+            sorted_blocks = None if opts.zp_reduction else [sorted_supports(pt, t)]
         self.T = t[self.owner]
         self.Pt = pt  # (M, 4, T_max), zero past each T
         if opts.zp_reduction:
@@ -472,52 +472,15 @@ class _BatchModels:
                 self.zp[i, :, : z.shape[1]] = z
         else:
             self.zp = None
-        # the sorted supports of the position terms, as blocks: one SortedSupports2D is made
-        # of every bucket's (joined), never one per bucket
-        self.sorted_blocks = sorted_blocks
-        self.supports: SortedSupports2D | None = None
+        # the sorted supports of the position terms (one block, in the relative frame: no copy)
+        self.supports = None if sorted_blocks is None else SortedSupports2D(sorted_blocks)
         # h_{Z_P}([0; e_a]) = Σ_i |p_i,2+a|: the input term of an axis-aligned (box) U_k.
         self.u_axes = np.abs((pt if self.zp is None else self.zp)[:, 2:]).sum(axis=2)[self.owner]
-        self.buckets: list[_BatchModels] = [self]
-
-    @classmethod
-    def joined(cls, buckets: list[_BatchModels]) -> _BatchModels:
-        """The models of several buckets as one batch, their pedestrians in bucket order, for one
-        recursion over all (its ~25 NumPy calls a step are paid once, not per bucket); the
-        centre terms stay per bucket, each over its own T (no padding to the largest)."""
-        if len(buckets) == 1:
-            only = buckets[0]
-            if only.sorted_blocks is not None:
-                only.supports = SortedSupports2D(only.sorted_blocks)
-            return only
-        out = object.__new__(cls)
-        first = np.cumsum([0] + [len(b.Pt) for b in buckets[:-1]])  # each bucket's model 0
-        out.owner = np.concatenate([b.owner + f for b, f in zip(buckets, first, strict=True)])
-        for name in ("C", "w_generators", "share", "T", "u_axes"):
-            setattr(out, name, np.concatenate([getattr(b, name) for b in buckets]))
-        out.w_center, out.Pt, out.buckets = buckets[0].w_center, None, buckets
-        out.zp = out.supports = out.sorted_blocks = None
-        if buckets[0].zp is not None:
-            width = max(b.zp.shape[2] for b in buckets)
-            out.zp = np.concatenate(
-                [np.pad(b.zp, ((0, 0), (0, 0), (0, width - b.zp.shape[2]))) for b in buckets]
-            )
-        else:
-            out.supports = SortedSupports2D([x for b in buckets for x in b.sorted_blocks])
-        return out
 
     def centre_terms(self, z: FloatArray) -> FloatArray:
-        """h_{Z_P}(z_bk) for each pedestrian's centres z (B, S, 4): (B, S), bucket by bucket."""
-        if len(self.buckets) == 1:
-            return self._centre_terms(z)
-        ends = np.cumsum([len(b.owner) for b in self.buckets])[:-1]
-        return np.concatenate(
-            [b._centre_terms(part) for b, part in zip(self.buckets, np.split(z, ends), strict=True)]
-        )
-
-    def _centre_terms(self, z: FloatArray) -> FloatArray:
-        """:meth:`centre_terms` of one bucket: each pedestrian's own T columns of Pᵀ (all of
-        Ẑ_P's with ``zp_reduction``), compiled (:func:`~.compiled.support_sums`)."""
+        """h_{Z_P}(z_bk) for each pedestrian's points z (B, S, 4): (B, S), over each one's own T
+        columns of Pᵀ (all of Ẑ_P's with ``zp_reduction``), compiled
+        (:func:`~.compiled.support_sums`)."""
         zp, columns = (self.Pt, self.T) if self.zp is None else (self.zp, None)
         if columns is None:
             columns = np.full(len(z), zp.shape[2])
@@ -530,13 +493,12 @@ class _BatchModels:
 
     def position_support(
         self,
-    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.int64]]:
-        """What :func:`~.compiled.generator_path` reads for the position terms: the sorted supports' flat
-        keys and prefix sums (empty with ``zp_reduction``), Ẑ_P (M, 4, q̂) (no rows without it),
-        and each pedestrian's model."""
+    ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int64]]:
+        """What :func:`~.compiled.generator_path` reads for the position terms: the sorted
+        supports' keys (M, w) and prefix sums (M, 2, w + 1) (empty with ``zp_reduction``), Ẑ_P
+        (M, 4, q̂) (no rows without it), and each pedestrian's model."""
         if self.zp is not None:
-            empty = np.zeros((0, 0))
-            return empty, empty, empty, self.zp, self.owner
+            return np.zeros((0, 0)), np.zeros((0, 2, 0)), self.zp, self.owner
         return (*self.supports.arrays, np.zeros((0, 4, 0)), self.owner)
 
 
@@ -741,15 +703,12 @@ def reachable_sets_batch(
     for h in histories:
         if h.options != opts or len(h.u_center) != steps:
             raise ValueError("a history was prepared with other options or steps")
-    buckets = _buckets(np.array([h.T for h in histories]))  # few: similar T together
-    models = _BatchModels.joined(
-        [_BatchModels([histories[i] for i in bucket], p[bucket], opts) for bucket in buckets]
-    )
-    order = np.concatenate(buckets)
     results: list[ReachabilityResult | None] = [None] * len(p)
-    found = _batch(models, [histories[i] for i in order], p[order], opts)
-    for i, result in zip(order, found, strict=True):
-        results[i] = result
+    for bucket in _buckets(np.array([h.T for h in histories])):  # few: similar T together
+        members = [histories[i] for i in bucket]
+        found = _batch(_BatchModels(members, p[bucket], opts), members, p[bucket], opts)
+        for i, result in zip(bucket, found, strict=True):
+            results[i] = result
     return results
 
 

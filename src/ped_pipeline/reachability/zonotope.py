@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .compiled import TINY, direction_keys, girard_into
+from .compiled import direction_keys, folded_keys, girard_into, sorted_prefix_sums
 
 if TYPE_CHECKING:
     from matplotlib.patches import Polygon
@@ -503,9 +503,9 @@ class SortedSupport2D:
         g = np.asarray(generators, dtype=np.float64)
         if g.ndim != 2 or g.shape[0] != 2:
             raise ValueError(f"generators must have shape (2, q), got {g.shape}")
-        keys, order, p2 = _sorted_support_arrays(g)
-        self._keys = keys.take(order)
-        self._p2 = p2  # 2·S_j − S per axis, j = 0..q (S_0 = 0, S_q = S): (2, q + 1)
+        keys, p2 = sorted_supports(g[None], [g.shape[1]])
+        self._keys = keys[0]
+        self._p2 = p2[0]  # 2·S_j − S per axis, j = 0..q (S_0 = 0, S_q = S): (2, q + 1)
 
     def block(self) -> tuple[FloatArray, FloatArray]:
         """Its sorted keys (1, q) and prefix sums (1, 2, q + 1): a block of
@@ -535,84 +535,51 @@ class SortedSupport2D:
         return float(h[0]) if np.ndim(directions) == 1 else h
 
 
-def _sorted_support_arrays(
-    generators: FloatArray, padding: NDArray[np.bool_] | None = None
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """For generators (..., 2, q): the pseudo-angle keys (..., q) of the folded generators (fx,
-    |g_y|), the order that sorts them (..., q) and 2·S_j − S per axis in that order (..., 2, q + 1)
-    (:class:`SortedSupport2D`, and :class:`SortedSupports2D` for many at once, whose ``padding``
-    columns get a key above all others)."""
-    gx, gy = generators[..., 0, :], generators[..., 1, :]
-    fx = gx * np.copysign(1.0, gy)  # folded: (fx, |g_y|)
-    fy = np.abs(gy)
-    keys = np.abs(fx)  # then −fx / (|fx| + fy + tiny), in place
-    keys += fy
-    keys += TINY
-    np.divide(fx, keys, out=keys)
-    np.negative(keys, out=keys)
-    if padding is not None:
-        keys[padding] = _PAD_KEY
-    order = np.argsort(keys, axis=-1)
-    p2 = np.stack(
-        [
-            _twice_prefix_minus_total(np.take_along_axis(fx, order, -1)),
-            _twice_prefix_minus_total(np.take_along_axis(fy, order, -1)),
-        ],
-        axis=-2,
-    )
-    return keys, order, p2
-
-
-def _twice_prefix_minus_total(values: FloatArray) -> FloatArray:
-    """[2·S_0 − S, …, 2·S_q − S] for the prefix sums S_j of ``values`` (..., q) along the last axis,
-    S = S_q: (..., q + 1)."""
-    out = np.empty((*values.shape[:-1], values.shape[-1] + 1))
-    out[..., 0] = 0.0
-    np.cumsum(values, axis=-1, out=out[..., 1:])
-    out *= 2.0
-    out -= out[..., -1:] / 2.0
-    return out
-
-
 def sorted_supports(generators: FloatArray, counts: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Sorted pseudo-angle keys (M, q) and prefix sums 2·S_j − S (M, 2, q + 1) of M zonotopes
-    ⟨0, G_m⟩ (M, 2, q) with ``counts[m]`` real columns each (a block of
-    :class:`SortedSupports2D`; the padding's keys sort last)."""
-    width = generators.shape[-1]
-    padding = np.arange(width)[None, :] >= np.asarray(counts, dtype=np.int64)[:, None]
-    keys, order, p2 = _sorted_support_arrays(generators, padding)
-    return np.take_along_axis(keys, order, -1), p2
+    ⟨0, G_m⟩ (rows 0 and 1 of ``generators`` (M, ≥ 2, q)) with ``counts[m]`` real columns each
+    (a block of :class:`SortedSupports2D`; the padding's keys sort last): the generators folded
+    to g_y ≥ 0, keyed and prefix-summed compiled (``compiled.folded_keys``,
+    ``compiled.sorted_prefix_sums``), sorted by NumPy's argsort."""
+    g = np.require(generators, np.float64, ["C", "W"])
+    columns = np.require(counts, np.int64, ["C", "W"])
+    fx, fy, keys = folded_keys(g, columns, _PAD_KEY)
+    return sorted_prefix_sums(keys, fx, fy, np.argsort(keys, axis=-1))
 
 
 class SortedSupports2D:
     """:class:`SortedSupport2D` of M centred 2-D zonotopes at once, each with its own generators
-    (padded with zero columns to one width): one sort along the last axis; the rows of sorted
-    keys and prefix sums that ``compiled.sorted_support_total`` searches.
+    (padded with zero columns to one width): the rows of sorted keys and prefix sums that
+    ``compiled.sorted_support_total`` searches.
 
     Built from sorted blocks (:func:`sorted_supports` of generators (M, 2, q) with each one's
-    number of real columns, or :meth:`SortedSupport2D.block`), several end to end.
+    number of real columns, or :meth:`SortedSupport2D.block`): one block as it is, several end
+    to end.
     """
 
-    __slots__ = ("_keys", "_p2x", "_p2y")
+    __slots__ = ("_keys", "_p2")
 
     def __init__(self, blocks: list[tuple[FloatArray, FloatArray]]) -> None:
         """From blocks of sorted keys (M_i, w_i) and prefix sums (M_i, 2, w_i + 1)
-        (:func:`sorted_supports`), end to end (row r of the second block is row r + M₁), padded
-        to the widest: keys above all others, prefix sums never read there."""
+        (:func:`sorted_supports`): one is kept as it is; several are written end to end (row r
+        of the second block is row r + M₁), padded to the widest: keys above all others, prefix
+        sums never read there."""
+        if len(blocks) == 1:
+            self._keys, self._p2 = blocks[0]
+            return
         width = max(k.shape[1] for k, _ in blocks)
         rows = sum(len(k) for k, _ in blocks)
         self._keys = np.full((rows, width), _PAD_KEY)
-        self._p2x, self._p2y = np.zeros((2, rows, width + 1))
+        self._p2 = np.zeros((rows, 2, width + 1))
         row = 0
         for k, p2 in blocks:  # one copy per block
             n, w = k.shape
             self._keys[row : row + n, :w] = k
-            self._p2x[row : row + n, : w + 1] = p2[:, 0]
-            self._p2y[row : row + n, : w + 1] = p2[:, 1]
+            self._p2[row : row + n, :, : w + 1] = p2
             row += n
 
     @property
-    def arrays(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """The sorted keys (M, w) and the prefix sums per axis (M, w + 1) each, as
+    def arrays(self) -> tuple[FloatArray, FloatArray]:
+        """The sorted keys (M, w) and the prefix sums (M, 2, w + 1), as
         ``compiled.sorted_support_total`` reads them."""
-        return self._keys, self._p2x, self._p2y
+        return self._keys, self._p2
