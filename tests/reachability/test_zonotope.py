@@ -10,6 +10,7 @@ from scipy.optimize import linprog
 from scipy.spatial import ConvexHull
 
 from ped_pipeline.reachability import SortedSupport2D, Zonotope
+from ped_pipeline.reachability.compiled import lowest_scores
 from ped_pipeline.reachability.zonotope import area_2d, gauge_2d, reduce_girard, stack_2d
 
 
@@ -144,6 +145,21 @@ def test_girard_follows_cora_rule():
     np.testing.assert_array_equal(reduce_girard(g0, 2), g0[:, [0, 2]])
     with pytest.raises(ValueError):
         Zonotope(np.zeros(2), g).reduce(2, method="pca")
+
+
+def test_girard_boxes_the_lowest_scores_ties_to_the_lower_index(rng):
+    """The boxed generators are the first of a stable sort by score, for few (one pass) and many
+    (a sort) to box, with many ties; so a batch and one call per pedestrian box the same."""
+    for count in (1, 3, 8, 32, 33, 60):
+        score = rng.integers(0, 5, size=90).astype(float)  # ties everywhere
+        np.testing.assert_array_equal(
+            np.sort(lowest_scores(score, count)), np.sort(np.argsort(score, kind="stable")[:count])
+        )
+    # four generators of score min(|x|, |y|) = 1 and a zero one; order 1.5 keeps ⌊2·0.5⌋ = 1:
+    # the last, boxing the three before it
+    g = np.array([[1.0, 1.0, 0.0, 1.0, 1.0], [5.0, 6.0, 0.0, 7.0, 8.0]])
+    r = reduce_girard(g, 1.5)
+    np.testing.assert_array_equal(r, [[1.0, 3.0, 0.0], [8.0, 0.0, 18.0]])
 
 
 # ------------------------------------------------------------------------------ 2-D geometry
