@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from ped_pipeline.reachability import reachable_sets
+from ped_pipeline.selection import history as history_module
 from ped_pipeline.selection.history import anchor_on_pedestrian, rotate_about_start
 
 DT = 0.1001
@@ -71,3 +72,18 @@ def test_anchored_history_starts_the_sets_at_the_pedestrians_velocity():
     np.testing.assert_allclose(result.input_half_widths[0], 0.0, atol=1e-12)
     plain = reachable_sets(history, p0, steps=5)
     assert plain.input_half_widths[0].max() > 0.1  # without the anchor, the chunks' own spread
+
+
+def test_one_compiled_rotation_and_anchor_serve_the_banks_histories():
+    """``load_compiled`` loads the compiled rotation and anchor with the signature that the
+    bank's histories (a gather of its first four columns) call them with."""
+    history_module.load_compiled()
+    kernels = (history_module._rotated, history_module._anchored)
+    loaded = [list(kernel.signatures) for kernel in kernels]
+    bank = _chunks(np.random.default_rng(3), k=12)  # x, y, vx, vy, ax, ay as a bank holds them
+    chunks = bank[np.array([3, 1, 7]), :, :4]
+    turned = rotate_about_start(chunks, np.array([0.3, np.nan, -1.0]))
+    for definition in ("finite_difference", "measured"):
+        anchor_on_pedestrian(turned, np.array([1.0, 0.2]), input_definition=definition, dt=DT)
+    assert [len(s) for s in loaded] == [1, 1]
+    assert [list(kernel.signatures) for kernel in kernels] == loaded

@@ -11,6 +11,7 @@ import logging
 import sys
 
 from ped_pipeline.reachability import load_compiled
+from ped_pipeline.selection import history
 
 logger = logging.getLogger(__name__)
 
@@ -25,8 +26,10 @@ TRIM_THRESHOLD = 256 << 20
 def settle_for_serving() -> dict[str, bool]:
     """Tune this process for many frames after the predictor's load; returns what was done.
 
-    * ``compiled_loaded``: the reachability recursion's compiled code is loaded (or compiled)
-      now, not by the first frame (:func:`~ped_pipeline.reachability.load_compiled`).
+    * ``compiled_loaded``: the compiled code of the reachability recursion and of the chunks'
+      rotation and anchoring is loaded (or compiled) now, not by the first frame
+      (:func:`~ped_pipeline.reachability.load_compiled`,
+      :func:`~ped_pipeline.selection.history.load_compiled`).
     * ``heap_frozen``: ``gc.collect()`` then ``gc.freeze()``. The loaded process holds ~600,000
       objects (the predictor, torch, pandas, MLflow); a frame's answers promote enough objects
       to set off a full collection every ~30 frames, which walked all of them (~0.5 s). Frozen,
@@ -36,7 +39,8 @@ def settle_for_serving() -> dict[str, bool]:
       returned to the system and faulted in again (~2,000 page faults a frame of 32 before; the
       encoder's forward ~15 % faster).
     """
-    load_compiled()  # before the freeze: what it loads is frozen too
+    load_compiled()  # before the freeze: what they load is frozen too
+    history.load_compiled()
     gc.collect()  # the load's garbage is freed, not frozen
     gc.freeze()
     return {

@@ -481,9 +481,10 @@ class _BatchModels:
         """h_{Z_P}(z_bk) for each pedestrian's points z (B, S, 4): (B, S), over each one's own T
         columns of Pᵀ (all of Ẑ_P's with ``zp_reduction``), compiled
         (:func:`~.compiled.support_sums`)."""
-        zp, columns = (self.Pt, self.T) if self.zp is None else (self.zp, None)
-        if columns is None:
-            columns = np.full(len(z), zp.shape[2])
+        if self.zp is None:
+            zp, columns = self.Pt, self.T
+        else:
+            zp, columns = self.zp, np.full(len(z), self.zp.shape[2])
         return support_sums(
             _compiled_argument(z.transpose(0, 2, 1)),
             _compiled_argument(zp),

@@ -18,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 import pandas as pd
 import shapely
@@ -194,14 +195,23 @@ def rotate_about_start(history: np.ndarray, angles: np.ndarray) -> np.ndarray:
     (no heading) leaves the chunk unrotated.
     """
     a = np.nan_to_num(np.asarray(angles, dtype=np.float64), nan=0.0)
-    c, s = np.cos(a)[:, None], np.sin(a)[:, None]
-    out = np.array(history, dtype=np.float64, copy=True)
-    origin = out[:, :1, :2].copy()
-    for j in range(0, out.shape[2] - 1, 2):
-        x = out[..., j] - (origin[..., 0] if j == 0 else 0.0)
-        y = out[..., j + 1] - (origin[..., 1] if j == 0 else 0.0)
-        out[..., j] = c * x - s * y + (origin[..., 0] if j == 0 else 0.0)
-        out[..., j + 1] = s * x + c * y + (origin[..., 1] if j == 0 else 0.0)
+    return _rotated(np.require(history, np.float64, ["C"]), np.cos(a), np.sin(a))
+
+
+@numba.njit(cache=True)
+def _rotated(history: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
+    """:func:`rotate_about_start` with each chunk's cos and sin, in one compiled pass (a frame
+    turns every selected chunk of every pedestrian)."""
+    k, length, columns = history.shape
+    out = history.copy()
+    for i in range(k):
+        c, s = cos[i], sin[i]
+        for row in range(length):
+            for j in range(0, columns - 1, 2):
+                ox, oy = (history[i, 0, 0], history[i, 0, 1]) if j == 0 else (0.0, 0.0)
+                x, y = history[i, row, j] - ox, history[i, row, j + 1] - oy
+                out[i, row, j] = c * x - s * y + ox
+                out[i, row, j + 1] = s * x + c * y + oy
     return out
 
 
@@ -230,14 +240,32 @@ def anchor_on_pedestrian(
         raise ValueError(
             f"input_definition must be one of {INPUT_DEFINITIONS}, got {input_definition!r}"
         )
-    out = np.array(history, dtype=np.float64, copy=True)
+    h = np.require(history, np.float64, ["C"])
     if input_definition == "finite_difference":
-        first = (out[:, 1, :2] - out[:, 0, :2]) / dt
+        first = (h[:, 1, :2] - h[:, 0, :2]) / dt
     else:
-        first = out[:, 0, 2:4]
+        first = h[:, 0, 2:4]
     shift = np.asarray(v0, dtype=np.float64)[None, :] - first  # δ_i, (K, 2)
-    rows = np.arange(out.shape[1], dtype=np.float64) * dt
-    for a in range(2):  # per coordinate: each operation runs along the rows, not over pairs
-        out[:, :, a] += rows * shift[:, a, None]
-        out[:, :, 2 + a] += shift[:, a, None]
+    return _anchored(h, shift, np.arange(h.shape[1], dtype=np.float64) * dt)
+
+
+def load_compiled() -> None:
+    """Load the compiled code of :func:`rotate_about_start` and :func:`anchor_on_pedestrian`
+    now, on a tiny history (else the first frame of a process pays it; numba's cache)."""
+    tiny = np.zeros((1, 2, 4))
+    anchor_on_pedestrian(
+        rotate_about_start(tiny, np.zeros(1)), np.zeros(2), input_definition="measured", dt=1.0
+    )
+
+
+@numba.njit(cache=True)
+def _anchored(history: np.ndarray, shift: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """:func:`anchor_on_pedestrian` with each chunk's δ_i (K, 2) and each row's k·dt, in one
+    compiled pass: positions + k·dt·δ_i, velocities + δ_i."""
+    out = history.copy()
+    for i in range(history.shape[0]):
+        for row in range(history.shape[1]):
+            for a in range(2):
+                out[i, row, a] += times[row] * shift[i, a]
+                out[i, row, 2 + a] += shift[i, a]
     return out
