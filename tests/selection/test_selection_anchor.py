@@ -7,7 +7,7 @@ import pytest
 
 from ped_pipeline.reachability import reachable_sets
 from ped_pipeline.selection import history as history_module
-from ped_pipeline.selection.history import anchor_on_pedestrian, rotate_about_start
+from ped_pipeline.selection.history import HistoryBank, anchor_on_pedestrian, rotate_about_start
 
 DT = 0.1001
 
@@ -75,14 +75,21 @@ def test_anchored_history_starts_the_sets_at_the_pedestrians_velocity():
 
 
 def test_one_compiled_rotation_and_anchor_serve_the_banks_histories():
-    """``load_compiled`` loads the compiled rotation and anchor with the signature that the
-    bank's histories (a gather of its first four columns) call them with."""
+    """``load_compiled`` loads the compiled rotation and anchor with the signature that a bank's
+    turned read, a rotation of its output and the anchor call them with."""
     history_module.load_compiled()
     kernels = (history_module._rotated, history_module._anchored)
     loaded = [list(kernel.signatures) for kernel in kernels]
-    bank = _chunks(np.random.default_rng(3), k=12)  # x, y, vx, vy, ax, ay as a bank holds them
-    chunks = bank[np.array([3, 1, 7]), :, :4]
-    turned = rotate_about_start(chunks, np.array([0.3, np.nan, -1.0]))
+    bank = HistoryBank(  # x, y, vx, vy, ax, ay per row, as a bank holds its chunks
+        *(np.array(["c"] * 12, dtype=object) for _ in range(3)),
+        matched=_chunks(np.random.default_rng(3), k=12),
+        continuation=_chunks(np.random.default_rng(4), k=12),
+        has_continuation=np.ones(12, dtype=bool),
+        lines=np.array([None] * 12, dtype=object),
+        bounds=np.zeros((12, 4)),
+    )
+    turned, _ = bank.history(np.array([3, 1, 7]), "matched", np.array([0.3, np.nan, -1.0]))
+    rotate_about_start(turned, np.zeros(3))
     for definition in ("finite_difference", "measured"):
         anchor_on_pedestrian(turned, np.array([1.0, 0.2]), input_definition=definition, dt=DT)
     assert [len(s) for s in loaded] == [1, 1]

@@ -70,6 +70,24 @@ def test_heading_and_rotation():
     np.testing.assert_allclose(out[0, :, 2:4], [[0, 1]] * 3, atol=1e-12)
 
 
+def test_the_banks_turned_read_is_the_read_chunks_rotated():
+    """``bank.history(index, mode, angles)`` (gathered and turned in one pass) equals the
+    chunks read, then :func:`rotate_about_start`, to the last bit, in both modes; the
+    continuation's angles are those of the chunks kept."""
+    tracks = _tracks([300, 260, 148])
+    tracks["vx"] = np.cos(tracks["t"])  # turning velocities: a rotation moves every column
+    bank = HistoryBank.from_chunks(chunk_tracks(tracks)[0])
+    index = np.array([4, 0, 7, 2, 5])
+    kept = bank.has_continuation[index]
+    angles = np.array([0.4, np.nan, -2.0, 1.0, 3.0])
+    for mode, turn in (("matched", angles), ("continuation", angles[kept])):
+        read, dropped = bank.history(index, mode)
+        turned, dropped_turned = bank.history(index, mode, turn)
+        np.testing.assert_array_equal(turned, rotate_about_start(read, turn))
+        assert dropped_turned == dropped and turned.shape == read.shape
+    assert not kept.all()  # the continuation dropped a chunk
+
+
 @pytest.mark.parametrize("cv_folds", [None, 10])
 def test_test_tracks_never_in_history(cv_folds):
     tracks, chunks, split = sind_sample()

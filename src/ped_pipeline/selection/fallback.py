@@ -30,7 +30,7 @@ import numpy as np
 
 from ped_pipeline.reachability import ReachabilityResult
 
-from .history import HistoryBank, rotate_about_start
+from .history import HistoryBank
 from .unions import UnionResult
 
 OK = "ok"
@@ -163,13 +163,11 @@ def _own_sets(
             if mode == "continuation"
             else rotation
         )
-    history, dropped = bank.history(index, mode)
+    history, dropped = bank.history(index, mode, rotation)  # turned as it is read
     if len(history) == 0:
         reason = "no_continuation" if dropped else "no_data"
         if own_intersection_only and not len(bank.of_intersection(intersection)):
             reason = NO_OWN_HISTORY
         return None, reason, k_selected, 0, dropped
-    if rotation is not None:
-        history = rotate_about_start(history, rotation)
     result, reason = _try(reach, history)
     return result, reason, k_selected, len(history) if result is not None else 0, dropped

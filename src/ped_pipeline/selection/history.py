@@ -153,16 +153,25 @@ class HistoryBank:
             self._by_intersection[intersection] = found
         return self._by_intersection[intersection]
 
-    def history(self, index: np.ndarray, mode: str) -> tuple[np.ndarray, int]:
+    def history(
+        self, index: np.ndarray, mode: str, angles: np.ndarray | None = None
+    ) -> tuple[np.ndarray, int]:
         """(K, 50, 4) x, y, vx, vy of the selected chunks for ``mode``, and how many were dropped
-        (``continuation``: chunks without 49 rows after them)."""
+        (``continuation``: chunks without 49 rows after them). With ``angles`` (one per chunk
+        kept), each chunk rotated about its row 0 as :func:`rotate_about_start` rotates it, read
+        from the bank in the same pass."""
         if mode not in HISTORY_MODES:
             raise ValueError(f"history must be one of {HISTORY_MODES}, got {mode!r}")
         index = np.asarray(index, dtype=np.int64)
-        if mode == "matched":
-            return self.matched[index, :, :4], 0
-        ok = index[self.has_continuation[index]]
-        return self.continuation[ok, :, :4], int(len(index) - len(ok))
+        source = self.matched
+        if mode == "continuation":
+            source, kept = self.continuation, index[self.has_continuation[index]]
+            index, dropped = kept, int(len(index) - len(kept))
+        else:
+            dropped = 0
+        if angles is None:
+            return source[index, :, :4], dropped
+        return _rotated(source, index, 4, *_cos_sin(angles)), dropped
 
 
 def heading(
@@ -194,24 +203,34 @@ def rotate_about_start(history: np.ndarray, angles: np.ndarray) -> np.ndarray:
     Use with angle = pedestrian heading − heading of the chunk it was matched by; a NaN angle
     (no heading) leaves the chunk unrotated.
     """
-    a = np.nan_to_num(np.asarray(angles, dtype=np.float64), nan=0.0)
-    return _rotated(np.require(history, np.float64, ["C"]), np.cos(a), np.sin(a))
+    h = np.require(history, np.float64, ["C"])
+    return _rotated(h, np.arange(len(h)), h.shape[2], *_cos_sin(angles))
+
+
+def _cos_sin(angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    a = np.nan_to_num(np.asarray(angles, dtype=np.float64), nan=0.0)  # NaN: unrotated
+    return np.cos(a), np.sin(a)
 
 
 @numba.njit(cache=True)
-def _rotated(history: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
-    """:func:`rotate_about_start` with each chunk's cos and sin, in one compiled pass (a frame
-    turns every selected chunk of every pedestrian)."""
-    k, length, columns = history.shape
-    out = history.copy()
-    for i in range(k):
-        c, s = cos[i], sin[i]
+def _rotated(
+    source: np.ndarray, rows: np.ndarray, columns: int, cos: np.ndarray, sin: np.ndarray
+) -> np.ndarray:
+    """The chunks ``source[rows, :, :columns]`` rotated about their row 0 by their cos and sin
+    (:func:`rotate_about_start`), gathered and turned in one compiled pass (a frame turns every
+    selected chunk of every pedestrian)."""
+    length = source.shape[1]
+    out = np.empty((len(rows), length, columns))
+    for i in range(len(rows)):
+        chunk, c, s = source[rows[i]], cos[i], sin[i]
         for row in range(length):
             for j in range(0, columns - 1, 2):
-                ox, oy = (history[i, 0, 0], history[i, 0, 1]) if j == 0 else (0.0, 0.0)
-                x, y = history[i, row, j] - ox, history[i, row, j + 1] - oy
+                ox, oy = (chunk[0, 0], chunk[0, 1]) if j == 0 else (0.0, 0.0)
+                x, y = chunk[row, j] - ox, chunk[row, j + 1] - oy
                 out[i, row, j] = c * x - s * y + ox
                 out[i, row, j + 1] = s * x + c * y + oy
+            if columns % 2:  # an unpaired last column stays
+                out[i, row, columns - 1] = chunk[row, columns - 1]
     return out
 
 
