@@ -58,6 +58,13 @@ class HistoryBank:
     label: np.ndarray | None = None
     _by_intersection: dict = field(default_factory=dict, compare=False, repr=False)
 
+    def __post_init__(self) -> None:
+        # C-contiguous and writeable, once: the compiled read-and-turn (:meth:`history`) then has
+        # one compiled version, the one ``load_compiled`` loads (a predictor's bank is a view)
+        for name in ("matched", "continuation"):
+            value = np.require(getattr(self, name), np.float64, ["C", "W"])
+            object.__setattr__(self, name, value)
+
     @classmethod
     def from_chunks(
         cls,
@@ -203,7 +210,7 @@ def rotate_about_start(history: np.ndarray, angles: np.ndarray) -> np.ndarray:
     Use with angle = pedestrian heading − heading of the chunk it was matched by; a NaN angle
     (no heading) leaves the chunk unrotated.
     """
-    h = np.require(history, np.float64, ["C"])
+    h = np.require(history, np.float64, ["C", "W"])  # one compiled version serves all
     return _rotated(h, np.arange(len(h)), h.shape[2], *_cos_sin(angles))
 
 
@@ -259,7 +266,7 @@ def anchor_on_pedestrian(
         raise ValueError(
             f"input_definition must be one of {INPUT_DEFINITIONS}, got {input_definition!r}"
         )
-    h = np.require(history, np.float64, ["C"])
+    h = np.require(history, np.float64, ["C", "W"])  # one compiled version serves all
     if input_definition == "finite_difference":
         first = (h[:, 1, :2] - h[:, 0, :2]) / dt
     else:
