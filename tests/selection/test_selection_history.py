@@ -70,10 +70,22 @@ def test_heading_and_rotation():
     np.testing.assert_allclose(out[0, :, 2:4], [[0, 1]] * 3, atol=1e-12)
 
 
+def _turned(chunks: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Each chunk (K, L, 4) rotated about its row 0 (positions) and as vectors (velocities),
+    written out here with its rotation matrix."""
+    a = np.nan_to_num(angles)
+    rot = np.stack(
+        [np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2
+    )
+    start = chunks[:, :1, :2]
+    pos = np.einsum("kij,klj->kli", rot, chunks[..., :2] - start) + start
+    return np.concatenate([pos, np.einsum("kij,klj->kli", rot, chunks[..., 2:4])], axis=2)
+
+
 def test_the_banks_turned_read_is_the_read_chunks_rotated():
     """``bank.history(index, mode, angles)`` (gathered and turned in one pass) equals the
-    chunks read, then :func:`rotate_about_start`, to the last bit, in both modes; the
-    continuation's angles are those of the chunks kept."""
+    chunks read, then :func:`rotate_about_start`, to the last bit, and each chunk's rotation
+    matrix applied here, in both modes; the continuation's angles are those of the chunks kept."""
     tracks = _tracks([300, 260, 148])
     tracks["vx"] = np.cos(tracks["t"])  # turning velocities: a rotation moves every column
     bank = HistoryBank.from_chunks(chunk_tracks(tracks)[0])
@@ -84,6 +96,7 @@ def test_the_banks_turned_read_is_the_read_chunks_rotated():
         read, dropped = bank.history(index, mode)
         turned, dropped_turned = bank.history(index, mode, turn)
         np.testing.assert_array_equal(turned, rotate_about_start(read, turn))
+        np.testing.assert_allclose(turned, _turned(read, turn), rtol=0, atol=1e-12)
         assert dropped_turned == dropped and turned.shape == read.shape
     assert not kept.all()  # the continuation dropped a chunk
 
