@@ -137,6 +137,18 @@ def test_a_walker_where_crosswalks_overlap_is_on_the_one_along_its_heading():
     np.testing.assert_allclose(remaining, [18.0, 20.0, 20.0])
 
 
+def test_a_map_without_crosswalks_gives_regions_and_no_arm():
+    features = [
+        {"type": "Feature", "properties": {"region": "road"}, "geometry": box(-50, -30, 50, 30)},
+        {"type": "Feature", "properties": {"region": "sidewalk"}, "geometry": box(-50, 30, 50, 40)},
+    ]
+    bare = ContextMap.from_geojson({"type": "FeatureCollection", "features": features})
+    points = np.array([[0.0, 35.0], [0.0, 0.0], [0.0, 60.0]])
+    region, arm, remaining = bare.locate(points, np.ones((3, 2)), np.ones(3, dtype=bool), 5.0)
+    assert list(region) == ["sidewalk", "road", UNKNOWN]
+    assert list(arm) == [UNKNOWN] * 3 and np.isnan(remaining).all()
+
+
 def chunk_table(speeds: np.ndarray, start: tuple[float, float], t_start: float) -> pd.DataFrame:
     """One track walking north from ``start`` at ``speeds`` (one per sample), chunks of 10 rows."""
     n = len(speeds)

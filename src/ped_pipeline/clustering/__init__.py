@@ -21,6 +21,7 @@ from ped_pipeline.clustering.index import (
     compare_with_exact,
     exact_neighbours,
     leave_one_out_distances,
+    ClusterMembers,
     nearest_member_distances,
     threshold_from_rule,
 )
@@ -64,6 +65,7 @@ __all__ = [
     "cluster_summary",
     "compare_with_exact",
     "exact_neighbours",
+    "ClusterMembers",
     "nearest_member_distances",
     "fit_hdbscan",
     "fit_history",

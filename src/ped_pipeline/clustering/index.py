@@ -274,30 +274,66 @@ def _distances(
     return np.sqrt(np.maximum(dist, 0.0, out=dist), out=dist)
 
 
+@dataclass(frozen=True)
+class ClusterMembers:
+    """Indexed vectors grouped by cluster, for each cluster's distance to a query (that of its
+    nearest member, as :func:`exact_neighbours` measures it). The items' squared norms and their
+    grouping by cluster do not depend on the query: made once (:meth:`of`), not per query."""
+
+    items: np.ndarray  # (N, d) float64; angular: unit vectors
+    squared: np.ndarray  # (N,) the items' squared norms
+    by_cluster: np.ndarray  # (N,) item positions sorted by cluster (stable)
+    starts: np.ndarray  # where each cluster's items begin in ``by_cluster``
+    ids: np.ndarray  # the clusters, ascending
+    metric: str
+
+    @classmethod
+    def of(
+        cls, items: np.ndarray, clusters: np.ndarray, metric: str = "euclidean"
+    ) -> ClusterMembers:
+        """``items`` (N, d) labelled ``clusters`` (N,)."""
+        if metric not in METRICS:
+            raise ValueError(f"metric {metric!r}: expected one of {METRICS}")
+        items = np.asarray(items, dtype=np.float64)
+        items = items.reshape(len(items), -1) if items.size else np.zeros((0, 0))
+        if metric == "angular" and len(items):
+            items = _unit(items)
+        labels = np.asarray(clusters, dtype=np.int64)
+        by_cluster = np.argsort(labels, kind="stable")
+        ordered = labels[by_cluster]
+        starts = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]]) if len(labels) else []
+        return cls(
+            items,
+            (items**2).sum(axis=1),
+            by_cluster,
+            np.asarray(starts, dtype=np.int64),
+            ordered[starts],
+            metric,
+        )
+
+    def nearest(self, query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The clusters (with a finite distance) and their distances to ``query`` (d,), nearest
+        first (ties: the lower cluster id first)."""
+        if len(self.items) == 0:
+            return np.zeros(0, dtype=np.int64), np.zeros(0)
+        q = np.asarray(query, dtype=np.float64).reshape(1, -1)
+        if self.metric == "angular":
+            q = _unit(q)
+        dist = _distances(q, self.items, self.squared, self.metric)[0]
+        best = np.minimum.reduceat(dist[self.by_cluster], self.starts)
+        finite = np.isfinite(best)
+        order = np.argsort(best[finite], kind="stable")
+        return self.ids[finite][order], best[finite][order]
+
+
 def nearest_member_distances(
     query: np.ndarray, items: np.ndarray, clusters: np.ndarray, metric: str = "euclidean"
 ) -> tuple[np.ndarray, np.ndarray]:
     """Each cluster's distance to a query (d,): that of its nearest member among ``items`` (N, d)
-    labelled ``clusters`` (N,), as :func:`exact_neighbours` measures it. The clusters (with a
-    finite distance) and their distances, nearest first (ties: the lower cluster id first)."""
-    if metric not in METRICS:
-        raise ValueError(f"metric {metric!r}: expected one of {METRICS}")
-    q = np.asarray(query, dtype=np.float64).reshape(1, -1)
-    items = np.asarray(items, dtype=np.float64).reshape(-1, q.shape[1])
-    if len(items) == 0:
-        return np.zeros(0, dtype=np.int64), np.zeros(0)
-    if metric == "angular":
-        q, items = _unit(q), _unit(items)
-    dist = _distances(q, items, (items**2).sum(axis=1), metric)[0]
-    labels = np.asarray(clusters, dtype=np.int64)
-    by_cluster = np.argsort(labels, kind="stable")
-    ordered = labels[by_cluster]
-    starts = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]])
-    best = np.minimum.reduceat(dist[by_cluster], starts)
-    ids = ordered[starts]
-    finite = np.isfinite(best)
-    order = np.argsort(best[finite], kind="stable")
-    return ids[finite][order], best[finite][order]
+    labelled ``clusters`` (N,) (:class:`ClusterMembers`, made for this one query). The clusters
+    (with a finite distance) and their distances, nearest first (ties: the lower cluster id
+    first)."""
+    return ClusterMembers.of(items, clusters, metric).nearest(query)
 
 
 def leave_one_out_distances(

@@ -2,18 +2,20 @@
 
 The model runs in eval mode (no dropout, BatchNorm running statistics) without gradients, and
 embeddings see unmasked inputs (docs/method.md §7, defect 2), so the same model and chunks give the same
-embeddings on every run.
+embeddings on every run. The model computes in its config's ``inference_precision``
+(:func:`inference_model`), wherever it embeds.
 """
 
 from __future__ import annotations
 
+import copy
 from typing import Annotated
 
 import numpy as np
 import torch
 from pydantic import Field
 
-from ped_pipeline.encoder.model import TrajectoryEncoder
+from ped_pipeline.encoder.model import DTYPES, TrajectoryEncoder
 from ped_pipeline.encoder.normalisation import Normaliser
 from ped_pipeline.encoder.train import resolve_device, torch_settings
 from ped_pipeline.parameter_model import section
@@ -30,6 +32,16 @@ class EmbedSettings:
     ] = None
 
 
+def inference_model(model: TrajectoryEncoder) -> TrajectoryEncoder:
+    """The model as it embeds: itself when its weights are in its config's
+    ``inference_precision``, else a converted copy (the caller's model is left as it is; the
+    predictor converts its encoder once, at load)."""
+    dtype = DTYPES[model.config.inference_precision]
+    if next(model.parameters()).dtype == dtype:
+        return model
+    return copy.deepcopy(model).to(dtype).eval()
+
+
 def _batches(
     model: TrajectoryEncoder,
     arrays: list[np.ndarray],
@@ -42,6 +54,8 @@ def _batches(
     if batch_size < 1:
         raise ValueError(f"batch_size={batch_size} must be >= 1")
     target = resolve_device(device)
+    model = inference_model(model)
+    dtype = next(model.parameters()).dtype
     n = len(arrays[0])
     outputs = []
     # moving a model walks all its parameters even when they are there already: a per-request
@@ -52,8 +66,10 @@ def _batches(
         if model.training:  # eval() walks every module: a per-request cost once it is set
             model.eval()
         for start in range(0, n, batch_size):
-            tensors = [
-                torch.from_numpy(np.array(a[start : start + batch_size])).to(target)  # a copy
+            tensors = [  # copies; float inputs in the model's precision
+                torch.from_numpy(np.array(a[start : start + batch_size])).to(
+                    target, dtype=dtype if a.dtype.kind == "f" else None
+                )
                 for a in arrays
             ]
             outputs.append(compute(model, *tensors).float().cpu().numpy())

@@ -431,10 +431,8 @@ def _with_batched_index(
     ctx: FoldContext, infos: Sequence[InstanceInfo], names: Sequence[str]
 ) -> FoldContext:
     """The context with each asked cluster method's index answering the frame's queries from one
-    batched query (the selection and the reported distance read the same rows); one pedestrian's
-    queries go to the index itself."""
-    if len(infos) < 2:
-        return ctx
+    batched query (the selection and the reported distance read the same rows: one index query
+    per pedestrian instead of three, a frame of one included)."""
     state = dict(ctx.state)
     for name in names:
         method = state.get(name)

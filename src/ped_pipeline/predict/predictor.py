@@ -27,7 +27,7 @@ import torch
 from shapely.geometry import shape
 
 from ped_pipeline.encoder import Normaliser, TrajectoryEncoder, embed_raw_chunks
-from ped_pipeline.encoder.embed import EmbedSettings
+from ped_pipeline.encoder.embed import EmbedSettings, inference_model
 from ped_pipeline.evaluation.adaptive import ADAPTIVE_SUFFIX, DifficultyModel, difficulty_features
 from ped_pipeline.evaluation.calibration import PREDICTOR_FOLDS, CalibrationSettings
 from ped_pipeline.evaluation.context_coverage import GROUP, GROUP_SEPARATOR
@@ -197,7 +197,8 @@ class Predictor:
         return cls(
             context=context,
             table=table,
-            encoder=bundle.encoder,
+            # in its inference precision once here, not per request
+            encoder=None if bundle.encoder is None else inference_model(bundle.encoder),
             normaliser=None
             if bundle.normalisation is None
             else Normaliser.from_dict(bundle.normalisation),

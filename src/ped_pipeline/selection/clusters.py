@@ -41,10 +41,10 @@ from pydantic import Field
 
 from ped_pipeline.clustering import (
     ClusterIndex,
+    ClusterMembers,
     ClusterSettings,
     Standardiser,
     fit_cluster_space,
-    nearest_member_distances,
     raw_vectors,
     space_vectors,
 )
@@ -311,6 +311,7 @@ class FittedSpace:
         index: the Annoy index with its threshold (None when unavailable).
         members: cluster id → positions in the fold's bank (full chunks only).
         item_vectors: the indexed vectors (n, d) for the exact k-nearest-clusters ordering.
+        grouped: ``item_vectors`` grouped by cluster (:meth:`grouped_members`, made once).
         standardiser: raw space: how a query is scaled (None: raw units).
         vectors: transformer space: chunk_id → embedding.
         reason: why the space cannot answer (then every query falls back with it).
@@ -324,6 +325,16 @@ class FittedSpace:
     standardiser: Standardiser | None = None
     vectors: VectorTable | None = None
     reason: str | None = None
+    grouped: ClusterMembers | None = field(default=None, repr=False, compare=False)
+
+    def grouped_members(self) -> ClusterMembers:
+        """The indexed vectors grouped by cluster, for each cluster's distance to a query: made
+        on first use and kept (copies made with ``dataclasses.replace`` share it)."""
+        if self.grouped is None:
+            self.grouped = ClusterMembers.of(
+                self.item_vectors, np.asarray(self.index.clusters), self.index.metric
+            )
+        return self.grouped
 
     def query(self, info: InstanceInfo) -> np.ndarray | None:
         """The query vector of the pedestrian's observed chunk (None: no vector): raw space, the
@@ -428,6 +439,7 @@ def _finish(fitted: FittedSpace) -> FittedSpace:
         fitted.reason = fitted.reason or NO_CLUSTERS
         return fitted
     fitted.item_vectors = fitted.index.item_vectors()
+    fitted.grouped_members()  # made here, before any query (and any copy of the space)
     return fitted
 
 
@@ -442,9 +454,7 @@ def nearest_clusters(fitted: FittedSpace, vector: np.ndarray, n_clusters: int) -
     chosen = [int(assignment.cluster[0])]
     if n_clusters == 1:
         return chosen
-    clusters, dist = nearest_member_distances(
-        vector, fitted.item_vectors, np.asarray(index.clusters), index.metric
-    )
+    clusters, dist = fitted.grouped_members().nearest(vector)
     for c, d in zip(clusters.tolist(), dist.tolist(), strict=True):
         if len(chosen) >= n_clusters:
             break

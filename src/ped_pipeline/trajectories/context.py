@@ -276,24 +276,26 @@ class ContextMap:
         its velocity along the axis), a stander's the farther end. Off one: the nearest
         crosswalk within ``facing_distance`` (a walker's: among those it is walking towards,
         preferring those whose axis is within 45° of its heading; none when it walks away from
-        all of them), and its farther end.
+        all of them), and its farther end. Every point against every arm at once: (n, arms)
+        arrays, a fixed number of calls (a frame's cost, not one per arm).
         """
         n = len(xy)
-        points = shapely.points(xy[:, 0], xy[:, 1])
         names = list(self.arms)
-        inside = np.zeros((n, len(names)), dtype=bool)
-        distance = np.full((n, len(names)), np.inf)
-        aligned = np.zeros((n, len(names)), dtype=bool)
-        towards = np.zeros((n, len(names)), dtype=bool)
+        arms = np.array([self.arms[a] for a in names], dtype=object)[None, :]  # (1, A)
+        unit = np.array([self.axis_unit[a] for a in names]).reshape(-1, 2)  # (A, 2)
+        centre = np.array([self.axis_centre[a] for a in names]).reshape(-1, 2)
+        half = np.array([self.half_length[a] for a in names], dtype=np.float64)
+        points = shapely.points(xy)
         speed = np.hypot(velocity[:, 0], velocity[:, 1])
-        for j, arm in enumerate(names):
-            inside[:, j] = shapely.covers(self.arms[arm], points)
-            distance[:, j] = shapely.distance(self.arms[arm], points)
-            along = np.abs(velocity @ self.axis_unit[arm])
-            aligned[:, j] = walking & (along >= math.cos(math.radians(45)) * speed)
-            # Walking towards it: a second on at v₀ would bring the pedestrian closer.
-            ahead = shapely.points(xy[:, 0] + velocity[:, 0], xy[:, 1] + velocity[:, 1])
-            towards[:, j] = ~walking | (shapely.distance(self.arms[arm], ahead) < distance[:, j])
+        inside = shapely.covers(arms, points[:, None]).reshape(n, len(names))
+        distance = shapely.distance(arms, points[:, None]).reshape(n, len(names))
+        along = np.zeros((n, len(names)))
+        for j, u in enumerate(unit):  # one product per arm: the rounding of a point alone
+            along[:, j] = np.abs(velocity @ u)
+        aligned = walking[:, None] & (along >= math.cos(math.radians(45)) * speed[:, None])
+        # Walking towards it: a second on at v₀ would bring the pedestrian closer.
+        ahead = shapely.points(xy + velocity)
+        towards = ~walking[:, None] | (shapely.distance(arms, ahead[:, None]) < distance)
         region = np.full(n, UNKNOWN, dtype=object)
         region[shapely.covers(self.sidewalk, points)] = "sidewalk"
         region[shapely.covers(self.road, points)] = "road"
@@ -305,24 +307,24 @@ class ContextMap:
         on_aligned = np.where(
             (inside & aligned).any(axis=1, keepdims=True), inside & aligned, inside
         )
-        choice = np.where(
-            on_crosswalk,
-            np.argmax(on_aligned, axis=1),
-            np.argmin(np.where(prefer, distance, np.inf), axis=1),
+        rows = np.flatnonzero(on_crosswalk | near.any(axis=1))  # none on a map without arms
+        choice = np.zeros(0, dtype=np.int64) if len(rows) == 0 else np.where(
+            on_crosswalk[rows],
+            np.argmax(on_aligned[rows], axis=1),
+            np.argmin(np.where(prefer[rows], distance[rows], np.inf), axis=1),
         )
-        has_arm = on_crosswalk | near.any(axis=1)
         arm = np.full(n, UNKNOWN, dtype=object)
         remaining = np.full(n, np.nan)
-        for j, name in enumerate(names):
-            rows = has_arm & (choice == j)
-            arm[rows] = name
-            s = (xy[rows] - self.axis_centre[name]) @ self.axis_unit[name]
-            heading = np.sign(velocity[rows] @ self.axis_unit[name])
-            toward = on_crosswalk[rows] & walking[rows] & (heading != 0)
-            far_end = np.where(toward, heading, -np.sign(s)) * self.half_length[name]
+        for j in np.unique(choice):  # the arms chosen (the frame's few)
+            at = rows[choice == j]
+            arm[at] = names[j]
+            s = (xy[at] - centre[j]) @ unit[j]
+            heading = np.sign(velocity[at] @ unit[j])
+            toward = on_crosswalk[at] & walking[at] & (heading != 0)
+            far_end = np.where(toward, heading, -np.sign(s)) * half[j]
             # On the centre line a stander's farther end is either: half the length.
-            far_end = np.where(far_end == 0, self.half_length[name], far_end)
-            remaining[rows] = np.abs(far_end - s)
+            far_end = np.where(far_end == 0, half[j], far_end)
+            remaining[at] = np.abs(far_end - s)
         return region, arm, remaining
 
 
