@@ -2,8 +2,7 @@
 HTTP, and a bounded load test of the served model (JSON out; docs/benchmarks.md).
 
     python benchmarks/bench_frame.py [--repeats 200] [--http-repeats 200] [--load-seconds 60]
-                                     [--plain-process] [--inference-precision float32]
-                                     [--out benchmarks/results/bench_frame.json]
+                                     [--plain-process] [--out benchmarks/results/bench_frame.json]
 
 Builds its own small model as ``bench_predict.py`` does (a fresh project copy, ``kedro run
 --env=sind`` on the SinD sample, 2 epochs, a throw-away sqlite MLflow store). The sample never has
@@ -25,9 +24,6 @@ one core (torch and BLAS threads 1):
 * a load test: 4 client threads send frames of 32 (compact answers) for ``--load-seconds`` s
   and then stop;
   requests served and failed, their p50/p95, the server's resident memory at start and end.
-
-``--inference-precision bfloat16`` trains the run with ``train.model.inference_precision:
-bfloat16`` (its history embeddings and every query in bfloat16; docs/encoder.md, "Precision").
 
 Targets (issue 23): a frame of 32 ≤ 100 ms p95 on one core, one pedestrian ≤ 5 ms p95 (wall on a
 quiet machine and CPU time), a frame of 32 over HTTP ≤ 200 ms p95, 0 failed requests.
@@ -173,12 +169,6 @@ def main() -> None:
         help="time in-process frames without settle_for_serving (the served model settles)",
     )
     parser.add_argument(
-        "--inference-precision",
-        choices=["float32", "bfloat16"],
-        default="float32",
-        help="the run's train.model.inference_precision (the encoder's embeddings)",
-    )
-    parser.add_argument(
         "--out", type=Path, default=ROOT / "benchmarks" / "results" / "bench_frame.json"
     )
     on_one_core_in_temp_folder(run, parser.parse_args(), "bench_frame_")
@@ -190,9 +180,7 @@ def run(args: argparse.Namespace, work: Path) -> None:
 
     os.environ["MLFLOW_TRACKING_URI"] = f"sqlite:///{work / 'mlflow.db'}"
     started = time.perf_counter()
-    project, run_id = build_run(
-        work, f"train.model.inference_precision={args.inference_precision}"
-    )
+    project, run_id = build_run(work)
     build_s = time.perf_counter() - started
 
     from ped_pipeline.predict.predictor import Predictor
@@ -204,7 +192,6 @@ def run(args: argparse.Namespace, work: Path) -> None:
     methods = list(dict.fromkeys([predictor.default_method, "transformer_clusters"]))
     result: dict = {
         "cpu_threads": 1,
-        "inference_precision": args.inference_precision,
         "build_run_s": round(build_s, 1),
         "windows_in_pool": len(pool),
         "frames_per_size": args.repeats,

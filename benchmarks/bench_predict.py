@@ -57,9 +57,8 @@ METHODS = ("transformer_clusters", "raw_clusters")
 BATCHES = (1, 32)
 
 
-def build_run(work: Path, params: str = "") -> tuple[Path, str]:
-    """A fresh project copy and its small SinD run (``params``: more ``--params``, k=v,...):
-    (project, run id)."""
+def build_run(work: Path) -> tuple[Path, str]:
+    """A fresh project copy and its small SinD run: (project, run id)."""
     project = work / "project"
     project.mkdir(parents=True)
     shutil.copy(ROOT / "pyproject.toml", project / "pyproject.toml")
@@ -68,7 +67,7 @@ def build_run(work: Path, params: str = "") -> tuple[Path, str]:
     (project / "src").mkdir()
     for layer in LAYERS:
         (project / "data" / layer).mkdir(parents=True)
-    params = ",".join(p for p in (f"raw_dir={SIND},train.max_epochs=2", params) if p)
+    params = f"raw_dir={SIND},train.max_epochs=2"
     subprocess.run(
         [sys.executable, "-m", "kedro", "run", "--env=sind", f"--params={params}"],
         cwd=project, check=True, capture_output=True, text=True,

@@ -49,4 +49,3 @@ train:
     positional_encoding: fixed  # fixed (sinusoids) | learnable (U(-0.02, 0.02), paper)
     scale_input: false      # true: input projection times sqrt(d_model) (paper)
     mask_channel: true      # mask indicator inputs; false = the paper's 602,886 parameters
-    inference_precision: float32  # every embedding of this model (embed, CV fold encoders, predictor): float32 | bfloat16 (docs/encoder.md, Precision)

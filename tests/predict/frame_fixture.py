@@ -43,29 +43,20 @@ def sind_predictor(
     raw_root: Path,
     chunk_context: pd.DataFrame | None = None,
     difficulty: DifficultyModel | None = None,
-    inference_precision: str = "float32",
 ) -> Predictor:
     """The predictor of ``sind`` (``data_processing_in_process`` of the sample) with the run's
     ``params`` (``project_parameters("sind", ...)``), every method answering, calibrated at 0.9
     with made-up λ_k = 1 + k/48 for every method; ``chunk_context``: the chunks' context (for
     ``context_clusters``' groups; None: every history chunk's context unknown); ``difficulty``:
     an adaptive calibration's model (every method then also as ``<method>_adaptive``, its λ_k
-    = 2 + k/48); ``inference_precision``: the encoder's (its history embeddings and its
-    queries)."""
+    = 2 + k/48)."""
     chunks, split = sind.chunks, sind.track_split
     history = chunk_history(chunks, split)
     _, raw = fit_raw_space(chunks, history, params["cluster"])
     ids, values, padding = chunk_tensor(chunks)
     torch.manual_seed(0)
     encoder = TrajectoryEncoder(
-        EncoderSettings(
-            d_model=16,
-            n_heads=2,
-            n_layers=1,
-            d_ff=32,
-            dropout=0.0,
-            inference_precision=inference_precision,
-        )
+        EncoderSettings(d_model=16, n_heads=2, n_layers=1, d_ff=32, dropout=0.0)
     ).eval()
     normaliser = fit_normaliser(values, padding, "standard", "chunk_start")
     vectors = embed_raw_chunks(encoder, normaliser, values, padding, num_threads=1)

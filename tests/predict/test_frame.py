@@ -13,7 +13,6 @@ import mlflow  # noqa: F401 (project_parameters imports it; its first import run
 import numpy as np
 import pandas as pd
 import pytest
-import torch
 from conftest import SIND, project_parameters
 from frame_fixture import sind_predictor
 
@@ -130,22 +129,6 @@ def test_the_encoders_batched_forward_equals_the_single_one(predictor, sind_in_p
         one = embed_raw_chunks(predictor.encoder, predictor.normaliser, values[i : i + 1],
                                padding[i : i + 1])  # fmt: skip
         np.testing.assert_allclose(batched[i], one[0], rtol=1e-5, atol=1e-5)
-
-
-def test_a_bfloat16_encoder_answers_a_frame_as_one_at_a_time(sind_in_process):
-    # inference_precision bfloat16: the history's embeddings and the queries' in bfloat16 alike;
-    # the predictor converts its encoder once, at load
-    params = project_parameters("sind", {"raw_dir": str(SIND)})
-    rounded = sind_predictor(sind_in_process, params, SIND, inference_precision="bfloat16")
-    assert next(rounded.encoder.parameters()).dtype == torch.bfloat16
-    frame = windows(sind_in_process.tracks, 8)
-    methods = ["transformer_clusters", "context_clusters"]
-    got = rounded.predict_frame(frame, methods=methods, level=0.9)
-    expected = rounded.predict(frame, methods=methods, level=0.9)
-    assert any(a.status == "ok" and a.clusters for a in expected)
-    for a, b in zip(got, expected, strict=True):
-        assert a.to_dict(with_sets=False) == b.to_dict(with_sets=False)
-        assert_same_sets(a, b)
 
 
 def test_a_short_past_gets_the_calibrated_physics_box_flagged(predictor, sind_in_process):

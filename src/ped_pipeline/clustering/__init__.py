@@ -16,12 +16,12 @@ from ped_pipeline.clustering.index import (
     THRESHOLD_RULES,
     Assignment,
     ClusterIndex,
+    ClusterMembers,
     assign_exact,
     build_index,
     compare_with_exact,
     exact_neighbours,
     leave_one_out_distances,
-    ClusterMembers,
     nearest_member_distances,
     threshold_from_rule,
 )

@@ -2,7 +2,7 @@
 
 The model runs in eval mode (no dropout, BatchNorm running statistics) without gradients, and
 embeddings see unmasked inputs (docs/method.md §7, defect 2), so the same model and chunks give the same
-embeddings on every run. The model computes in its config's ``inference_precision``
+embeddings on every run. On CPU the model's linear layers run as oneDNN's packed products
 (:func:`inference_model`), wherever it embeds.
 """
 
@@ -14,8 +14,9 @@ from typing import Annotated
 import numpy as np
 import torch
 from pydantic import Field
+from torch import nn
 
-from ped_pipeline.encoder.model import DTYPES, TrajectoryEncoder
+from ped_pipeline.encoder.model import TrajectoryEncoder
 from ped_pipeline.encoder.normalisation import Normaliser
 from ped_pipeline.encoder.train import resolve_device, torch_settings
 from ped_pipeline.parameter_model import section
@@ -32,14 +33,53 @@ class EmbedSettings:
     ] = None
 
 
-def inference_model(model: TrajectoryEncoder) -> TrajectoryEncoder:
-    """The model as it embeds: itself when its weights are in its config's
-    ``inference_precision``, else a converted copy (the caller's model is left as it is; the
-    predictor converts its encoder once, at load)."""
-    dtype = DTYPES[model.config.inference_precision]
-    if next(model.parameters()).dtype == dtype:
+# oneDNN's linear with its weight reordered once (what torch's inductor emits for CPU inference):
+# ~2.4x the float32 products of MKL's sgemm on this project's machines, the same values to float32
+# round-off, each row independent of the batch. Absent in a torch built without oneDNN.
+PACKED_LINEAR = torch.backends.mkldnn.is_available() and hasattr(
+    torch.ops.mkldnn, "_linear_pointwise"
+)
+
+
+class PackedLinear(nn.Module):
+    """An ``nn.Linear`` for float32 inference on CPU: oneDNN's product with the weight reordered
+    on first use in a process (the reordered weight is opaque: not copied, not pickled)."""
+
+    def __init__(self, linear: nn.Linear) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(linear.weight.detach().clone(), requires_grad=False)
+        self.bias = (
+            None
+            if linear.bias is None
+            else nn.Parameter(linear.bias.detach().clone(), requires_grad=False)
+        )
+        self._packed: torch.Tensor | None = None
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self._packed is None:
+            self._packed = torch.ops.mkldnn._reorder_linear_weight(self.weight)
+        return torch.ops.mkldnn._linear_pointwise(x, self._packed, self.bias, "none", [], "")
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_packed": None}
+
+
+def inference_model(
+    model: TrajectoryEncoder, device: torch.device | None = None
+) -> TrajectoryEncoder:
+    """The model as it embeds on ``device`` (default CPU): on CPU a copy with
+    :class:`PackedLinear` layers, elsewhere the model itself; an inference copy is returned as it
+    is (the caller's model is left as it is; the predictor makes its copy once, at load)."""
+    pack = PACKED_LINEAR and (device is None or device.type == "cpu")
+    if not pack or getattr(model, "packed", False):
         return model
-    return copy.deepcopy(model).to(dtype).eval()
+    twin = copy.deepcopy(model).eval()
+    for parent in list(twin.modules()):
+        for name, child in parent.named_children():
+            if type(child) is nn.Linear:
+                setattr(parent, name, PackedLinear(child))
+    twin.packed = True
+    return twin
 
 
 def _batches(
@@ -54,8 +94,7 @@ def _batches(
     if batch_size < 1:
         raise ValueError(f"batch_size={batch_size} must be >= 1")
     target = resolve_device(device)
-    model = inference_model(model)
-    dtype = next(model.parameters()).dtype
+    model = inference_model(model, target)
     n = len(arrays[0])
     outputs = []
     # moving a model walks all its parameters even when they are there already: a per-request
@@ -66,10 +105,8 @@ def _batches(
         if model.training:  # eval() walks every module: a per-request cost once it is set
             model.eval()
         for start in range(0, n, batch_size):
-            tensors = [  # copies; float inputs in the model's precision
-                torch.from_numpy(np.array(a[start : start + batch_size])).to(
-                    target, dtype=dtype if a.dtype.kind == "f" else None
-                )
+            tensors = [
+                torch.from_numpy(np.array(a[start : start + batch_size])).to(target)  # a copy
                 for a in arrays
             ]
             outputs.append(compute(model, *tensors).float().cpu().numpy())

@@ -27,8 +27,6 @@ from ped_pipeline.parameter_model import section
 
 ACTIVATIONS = ("relu", "gelu")
 POSITIONAL_ENCODINGS = ("learnable", "fixed")
-PRECISIONS = ("float32", "bfloat16")
-DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 # Sizes that decide the shapes of the parameters: a checkpoint must match them all.
 SIZE_FIELDS = ("n_features", "max_len", "d_model", "n_heads", "n_layers", "d_ff", "mask_channel")
 
@@ -50,16 +48,8 @@ class EncoderSettings:
     positional_encoding: str = "learnable"
     mask_channel: bool = True  # False = the paper (6 inputs, 602,886 parameters)
     scale_input: bool = True  # the input projection times √d_model (the paper)
-    # every embedding this model computes (embed stage, cross-validation's fold encoders, the
-    # predictor): float32, or bfloat16 weights and activations (docs/encoder.md, "Precision")
-    inference_precision: str = "float32"
 
     def __post_init__(self) -> None:
-        if self.inference_precision not in PRECISIONS:
-            raise ValueError(
-                f"model.inference_precision={self.inference_precision!r}: "
-                f"expected one of {PRECISIONS}"
-            )
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"model.activation={self.activation!r}: expected one of {ACTIVATIONS}")
         if self.positional_encoding not in POSITIONAL_ENCODINGS:

@@ -21,12 +21,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import torch
 
-from ped_pipeline.encoder.model import (
-    PRECISIONS,
-    EncoderConfig,
-    EncoderSettings,
-    TrajectoryEncoder,
-)
+from ped_pipeline.encoder.model import EncoderConfig, EncoderSettings, TrajectoryEncoder
 from ped_pipeline.encoder.normalisation import NormalisationSettings
 from ped_pipeline.masking import MaskingConfig, MaskingSettings, noise_mask
 from ped_pipeline.parameter_model import section
@@ -35,6 +30,7 @@ from ped_pipeline.progress import progress
 logger = logging.getLogger(__name__)
 
 LOSSES = ("all", "masked")
+PRECISIONS = ("float32", "bfloat16")
 LR_SCHEDULES = ("constant", "cosine")
 
 

@@ -308,10 +308,14 @@ class ContextMap:
             (inside & aligned).any(axis=1, keepdims=True), inside & aligned, inside
         )
         rows = np.flatnonzero(on_crosswalk | near.any(axis=1))  # none on a map without arms
-        choice = np.zeros(0, dtype=np.int64) if len(rows) == 0 else np.where(
-            on_crosswalk[rows],
-            np.argmax(on_aligned[rows], axis=1),
-            np.argmin(np.where(prefer[rows], distance[rows], np.inf), axis=1),
+        choice = (
+            np.zeros(0, dtype=np.int64)
+            if len(rows) == 0
+            else np.where(
+                on_crosswalk[rows],
+                np.argmax(on_aligned[rows], axis=1),
+                np.argmin(np.where(prefer[rows], distance[rows], np.inf), axis=1),
+            )
         )
         arm = np.full(n, UNKNOWN, dtype=object)
         remaining = np.full(n, np.nan)
