@@ -1,9 +1,10 @@
-"""Each cluster's distance to a query: that of its nearest member (``nearest_member_distances``)."""
+"""Each cluster's distance to a query: that of its nearest member (``nearest_member_distances``;
+``ClusterMembers``, grouped once, for many queries)."""
 
 import numpy as np
 import pytest
 
-from ped_pipeline.clustering import nearest_member_distances
+from ped_pipeline.clustering import ClusterMembers, nearest_member_distances
 
 
 @pytest.mark.parametrize("metric", ["euclidean", "manhattan", "angular"])
@@ -28,3 +29,17 @@ def test_clusters_ordered_by_their_nearest_member(metric: str) -> None:
 def test_no_items_no_clusters() -> None:
     ids, dist = nearest_member_distances(np.zeros(2), np.zeros((0, 2)), np.zeros(0))
     assert len(ids) == 0 and len(dist) == 0
+
+
+@pytest.mark.parametrize("metric", ["euclidean", "manhattan", "angular"])
+def test_members_grouped_once_answer_every_query_as_one_call_each(metric: str) -> None:
+    rng = np.random.default_rng(1)
+    items, clusters = rng.normal(size=(60, 4)), rng.integers(0, 7, size=60)
+    members = ClusterMembers.of(items, clusters, metric)
+    for query in rng.normal(size=(10, 4)):
+        ids, dist = members.nearest(query)
+        expected_ids, expected = nearest_member_distances(query, items, clusters, metric)
+        assert ids.tolist() == expected_ids.tolist()
+        np.testing.assert_array_equal(dist, expected)
+    with pytest.raises(ValueError, match="query has 5 values, the items 4"):
+        members.nearest(np.zeros(5))

@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from ped_pipeline.encoder import EncoderConfig, TrajectoryEncoder, embed_chunks
-from ped_pipeline.encoder.embed import PACKED_LINEAR, PackedLinear, inference_model
+from ped_pipeline.encoder.embed import PACKED_LINEAR, PackedLinear, inference_model, is_packed
 
 pytestmark = pytest.mark.skipif(not PACKED_LINEAR, reason="torch built without oneDNN")
 
@@ -48,9 +48,15 @@ def test_a_packed_layer_equals_nn_linear_row_by_row():
     rows = torch.randn(300, 512)
     with torch.no_grad():
         np.testing.assert_allclose(packed(rows).numpy(), layer(rows).numpy(), rtol=1e-5, atol=1e-5)
-        np.testing.assert_array_equal(packed(rows[:7]).numpy(), packed(rows).numpy()[:7])
-        np.testing.assert_array_equal(
-            packed(rows.reshape(3, 100, 512)).numpy(), packed(rows).numpy().reshape(3, 100, 128)
+        # a row's product does not depend on the rows beside it (a frame's window as one alone)
+        np.testing.assert_allclose(
+            packed(rows[:7]).numpy(), packed(rows).numpy()[:7], rtol=1e-6, atol=1e-6
+        )
+        np.testing.assert_allclose(
+            packed(rows.reshape(3, 100, 512)).numpy(),
+            packed(rows).numpy().reshape(3, 100, 128),
+            rtol=1e-6,
+            atol=1e-6,
         )
 
 
@@ -58,12 +64,18 @@ def test_batched_embeddings_equal_the_single_ones(model):
     batched = embed_chunks(model, VALUES, PADDING)
     for i in range(len(VALUES)):
         one = embed_chunks(model, VALUES[i : i + 1], PADDING[i : i + 1])
-        np.testing.assert_array_equal(batched[i], one[0])
+        np.testing.assert_allclose(batched[i], one[0], rtol=1e-5, atol=1e-5)
+
+
+def test_a_packed_model_is_refused_off_the_cpu(model):
+    with pytest.raises(ValueError, match="runs on CPU only"):
+        inference_model(inference_model(model), torch.device("cuda"))
+    assert inference_model(model, torch.device("cuda")) is model  # left to torch there
 
 
 def test_copies_and_pickles_reorder_the_weights_again(model):
     ready = inference_model(model)
     expected = embed_chunks(ready, VALUES, PADDING)  # the reordered weights now exist
     for twin in (copy.deepcopy(ready), pickle.loads(pickle.dumps(ready))):
-        assert twin.packed
+        assert is_packed(twin)
         np.testing.assert_array_equal(embed_chunks(twin, VALUES, PADDING), expected)

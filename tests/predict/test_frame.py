@@ -17,6 +17,7 @@ from conftest import SIND, project_parameters
 from frame_fixture import sind_predictor
 
 from ped_pipeline.encoder import embed_raw_chunks
+from ped_pipeline.encoder.embed import PACKED_LINEAR, is_packed
 from ped_pipeline.evaluation.adaptive import difficulty_features, fit_fold_difficulties
 from ped_pipeline.evaluation.calibration import AdaptiveSettings
 from ped_pipeline.predict import Observed, PredictInputError
@@ -122,6 +123,7 @@ def test_a_second_frame_reads_the_cached_histories(sind_in_process):
 
 
 def test_the_encoders_batched_forward_equals_the_single_one(predictor, sind_in_process):
+    assert is_packed(predictor.encoder) == PACKED_LINEAR  # its inference copy, made at load
     values = np.stack([o.past for o in observed_of(windows(sind_in_process.tracks, 16))])
     padding = np.zeros(values.shape[:2], dtype=bool)
     batched = embed_raw_chunks(predictor.encoder, predictor.normaliser, values, padding)

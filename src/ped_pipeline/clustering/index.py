@@ -317,6 +317,8 @@ class ClusterMembers:
         if len(self.items) == 0:
             return np.zeros(0, dtype=np.int64), np.zeros(0)
         q = np.asarray(query, dtype=np.float64).reshape(1, -1)
+        if q.shape[1] != self.items.shape[1]:
+            raise ValueError(f"query has {q.shape[1]} values, the items {self.items.shape[1]}")
         if self.metric == "angular":
             q = _unit(q)
         dist = _distances(q, self.items, self.squared, self.metric)[0]

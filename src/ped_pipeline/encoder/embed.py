@@ -43,25 +43,29 @@ PACKED_LINEAR = torch.backends.mkldnn.is_available() and hasattr(
 
 class PackedLinear(nn.Module):
     """An ``nn.Linear`` for float32 inference on CPU: oneDNN's product with the weight reordered
-    on first use in a process (the reordered weight is opaque: not copied, not pickled)."""
+    when the layer is made (and again when it is copied or unpickled: the reordered weight is
+    opaque, it has no storage to copy). Read-only: a changed weight is not reordered again."""
 
     def __init__(self, linear: nn.Linear) -> None:
         super().__init__()
-        self.weight = nn.Parameter(linear.weight.detach().clone(), requires_grad=False)
-        self.bias = (
-            None
-            if linear.bias is None
-            else nn.Parameter(linear.bias.detach().clone(), requires_grad=False)
-        )
-        self._packed: torch.Tensor | None = None
+        self.weight = linear.weight.requires_grad_(False)  # the inference copy's own
+        self.bias = None if linear.bias is None else linear.bias.requires_grad_(False)
+        self._packed = torch.ops.mkldnn._reorder_linear_weight(self.weight)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if self._packed is None:
-            self._packed = torch.ops.mkldnn._reorder_linear_weight(self.weight)
         return torch.ops.mkldnn._linear_pointwise(x, self._packed, self.bias, "none", [], "")
 
     def __getstate__(self) -> dict:
-        return {**self.__dict__, "_packed": None}
+        return {k: v for k, v in self.__dict__.items() if k != "_packed"}
+
+    def __setstate__(self, state: dict) -> None:
+        super().__setstate__(state)
+        self._packed = torch.ops.mkldnn._reorder_linear_weight(self.weight)
+
+
+def is_packed(model: TrajectoryEncoder) -> bool:
+    """Whether ``model`` is an inference copy of :func:`inference_model` (its layers packed)."""
+    return isinstance(model.output_layer, PackedLinear)
 
 
 def inference_model(
@@ -70,15 +74,18 @@ def inference_model(
     """The model as it embeds on ``device`` (default CPU): on CPU a copy with
     :class:`PackedLinear` layers, elsewhere the model itself; an inference copy is returned as it
     is (the caller's model is left as it is; the predictor makes its copy once, at load)."""
-    pack = PACKED_LINEAR and (device is None or device.type == "cpu")
-    if not pack or getattr(model, "packed", False):
+    on_cpu = device is None or device.type == "cpu"
+    if is_packed(model):
+        if not on_cpu:
+            raise ValueError(f"a packed encoder runs on CPU only, not on {device}")
         return model
-    twin = copy.deepcopy(model).eval()
+    if not (PACKED_LINEAR and on_cpu):
+        return model
+    twin = copy.deepcopy(model).cpu().eval()
     for parent in list(twin.modules()):
         for name, child in parent.named_children():
             if type(child) is nn.Linear:
                 setattr(parent, name, PackedLinear(child))
-    twin.packed = True
     return twin
 
 

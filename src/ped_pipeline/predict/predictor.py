@@ -197,7 +197,7 @@ class Predictor:
         return cls(
             context=context,
             table=table,
-            # in its inference precision once here, not per request
+            # the encoder's packed inference copy, made once here, not per request
             encoder=None if bundle.encoder is None else inference_model(bundle.encoder),
             normaliser=None
             if bundle.normalisation is None

@@ -439,7 +439,7 @@ def _finish(fitted: FittedSpace) -> FittedSpace:
         fitted.reason = fitted.reason or NO_CLUSTERS
         return fitted
     fitted.item_vectors = fitted.index.item_vectors()
-    fitted.grouped_members()  # made here, before any query (and any copy of the space)
+    fitted.grouped_members()  # made before any copy of the space (a frame copies it), so shared
     return fitted
 
 

@@ -290,7 +290,9 @@ class ContextMap:
         inside = shapely.covers(arms, points[:, None]).reshape(n, len(names))
         distance = shapely.distance(arms, points[:, None]).reshape(n, len(names))
         along = np.zeros((n, len(names)))
-        for j, u in enumerate(unit):  # one product per arm: the rounding of a point alone
+        # one (n, 2) @ (2,) product per arm, as before: an (n, 2) @ (2, A) product may round
+        # differently, and a boundary case would flip
+        for j, u in enumerate(unit):
             along[:, j] = np.abs(velocity @ u)
         aligned = walking[:, None] & (along >= math.cos(math.radians(45)) * speed[:, None])
         # Walking towards it: a second on at v₀ would bring the pedestrian closer.
