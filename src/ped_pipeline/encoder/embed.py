@@ -34,8 +34,9 @@ class EmbedSettings:
 
 
 # oneDNN's linear with its weight reordered once (what torch's inductor emits for CPU inference):
-# ~2.4x the float32 products of MKL's sgemm on this project's machines, the same values to float32
-# round-off, each row independent of the batch. Absent in a torch built without oneDNN.
+# the same values to float32 round-off, each row independent of the batch, ~2.4x the float32
+# products of MKL's sgemm where MKL takes no AVX-512 path (measured on AMD EPYC; less on Intel).
+# Absent in a torch built without oneDNN.
 PACKED_LINEAR = torch.backends.mkldnn.is_available() and hasattr(
     torch.ops.mkldnn, "_linear_pointwise"
 )
@@ -48,8 +49,11 @@ class PackedLinear(nn.Module):
 
     def __init__(self, linear: nn.Linear) -> None:
         super().__init__()
-        self.weight = linear.weight.requires_grad_(False)  # the inference copy's own
-        self.bias = None if linear.bias is None else linear.bias.requires_grad_(False)
+        # the same storage as ``linear``'s, without gradients (its own flags left as they are)
+        self.weight = nn.Parameter(linear.weight.detach(), requires_grad=False)
+        self.bias = (
+            None if linear.bias is None else nn.Parameter(linear.bias.detach(), requires_grad=False)
+        )
         self._packed = torch.ops.mkldnn._reorder_linear_weight(self.weight)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
